@@ -1,0 +1,385 @@
+// rimp.servo_valve: a 4-way critical-centre servo-valve driving a double-acting
+// cylinder (or a rotary actuator), as a MuJoCo engine actuator plugin.
+//
+// Structure follows MuJoCo's first-party `mujoco.pid` actuator plugin: config
+// read from the model at init, nstate, actuator_actdim, act_dot, compute,
+// advance (the act dimension, 3, is declared by actdim in the MJCF). Physics and config keys: README.md next to this file.
+//
+// States in mjData.act (actdim 3): spool position x_v (normalised, -1..1),
+// p_A (Pa), p_B (Pa). plugin_state (nstate 1): supply pressure p_s (Pa), reset
+// to the config value and writable at run time (per simulation in a Batch).
+//
+// The pressure states are stiff (poles of several thousand 1/s), so `advance`
+// overwrites MuJoCo's explicit-Euler update of act with `substeps` linearly
+// implicit (Rosenbrock-Euler) steps per physics step, using the actuator
+// velocity *after* MuJoCo's velocity update (symplectic coupling between the
+// oil column and the arm's inertia).
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mujoco/mjplugin.h>
+#include <mujoco/mujoco.h>
+
+#define RIMP_NACT 3
+
+// exported so that Python can check which MuJoCo headers the library was built
+// against before loading it
+#if defined(_WIN32)
+#define RIMP_EXPORT __declspec(dllexport)
+#else
+#define RIMP_EXPORT __attribute__((visibility("default")))
+#endif
+
+RIMP_EXPORT int rimp_servo_valve_mujoco_header_version(void) {
+  return mjVERSION_HEADER;
+}
+
+typedef struct {
+  // valve
+  double supply_pressure;      // Pa, nominal p_s (plugin_state holds the live value)
+  double tank_pressure;        // Pa
+  double relief_pressure;      // Pa
+  double rated_flow;           // m^3/s through one land at x_v = 1 and rated_pressure_drop
+  double rated_pressure_drop;  // Pa, per land
+  double spool_bandwidth;      // Hz, first-order spool corner frequency
+  double laminar_pressure;     // Pa, regularisation of sqrt(dp) near dp = 0
+  // actuator
+  double area_a;               // m^2 (cylinder) or m^3/rad (rotary), chamber A
+  double area_b;               // m^2 or m^3/rad, chamber B
+  double stroke;               // m or rad
+  double length_min;           // m or rad, actuator length at piston fully retracted
+  double dead_volume_a;        // m^3
+  double dead_volume_b;        // m^3
+  double bulk_modulus;         // Pa, effective (oil + hoses + walls)
+  double leakage;              // m^3/(s Pa), internal (cross-piston) leakage
+  int substeps;                // pressure sub-steps per physics step
+  // derived
+  double kv;                   // m^3/(s sqrt(Pa)), orifice coefficient per land
+  double tau;                  // s, spool time constant
+  int actuator;                // actuator id
+} rimp_config;
+
+static const char* kAttributes[] = {
+    "supply_pressure", "tank_pressure",    "relief_pressure",
+    "rated_flow",      "rated_pressure_drop", "spool_bandwidth",
+    "laminar_pressure", "area_a",          "area_b",
+    "stroke",          "length_min",       "dead_volume_a",
+    "dead_volume_b",   "bulk_modulus",     "leakage",
+    "substeps",
+};
+#define RIMP_NATTR ((int)(sizeof(kAttributes) / sizeof(kAttributes[0])))
+
+// reads an attribute; returns 0 if absent (value untouched), 1 if read, -1 if
+// not a number (warning issued)
+static int read_attr(const mjModel* m, int instance, const char* key, double* value) {
+  const char* text = mj_getPluginConfig(m, instance, key);
+  if (text == NULL || text[0] == '\0') {
+    return 0;
+  }
+  char* end = NULL;
+  double v = strtod(text, &end);
+  while (end && (*end == ' ' || *end == '\t')) end++;
+  if (end == text || (end && *end != '\0') || !isfinite(v)) {
+    mju_warning("rimp.servo_valve: config '%s' = '%s' is not a finite number", key, text);
+    return -1;
+  }
+  *value = v;
+  return 1;
+}
+
+static int find_actuator(const mjModel* m, int instance) {
+  int id = -1;
+  for (int i = 0; i < m->nu; i++) {
+    if (m->actuator_plugin[i] == instance) {
+      if (id != -1) {
+        mju_warning("rimp.servo_valve: plugin instance %d drives several actuators", instance);
+        return -2;
+      }
+      id = i;
+    }
+  }
+  return id;
+}
+
+#define REQUIRE(cond, key, allowed)                                                      \
+  do {                                                                                   \
+    if (!(cond)) {                                                                       \
+      mju_warning("rimp.servo_valve: actuator '%s': config '%s' must be %s", name, key, \
+                  allowed);                                                              \
+      return -1;                                                                         \
+    }                                                                                    \
+  } while (0)
+
+// fills c from the model; returns 0 on success, -1 (after a warning) on error
+static int config_from_model(const mjModel* m, int instance, rimp_config* c) {
+  memset(c, 0, sizeof(*c));
+  c->supply_pressure = 14e6;
+  c->tank_pressure = 0.0;
+  c->relief_pressure = -1.0;  // default: 1.15 x supply, resolved below
+  c->rated_flow = 40.0 / 60000.0;
+  c->rated_pressure_drop = 3.5e6;
+  c->spool_bandwidth = 120.0;
+  c->laminar_pressure = 1e5;
+  c->area_a = -1.0;  // required
+  c->area_b = -1.0;  // default: area_a
+  c->stroke = -1.0;  // required
+  c->length_min = NAN;  // required
+  c->dead_volume_a = 5e-5;
+  c->dead_volume_b = 5e-5;
+  c->bulk_modulus = 1.2e9;
+  c->leakage = 0.0;
+  double substeps = 8.0;
+
+  double* slots[] = {
+      &c->supply_pressure, &c->tank_pressure,    &c->relief_pressure,
+      &c->rated_flow,      &c->rated_pressure_drop, &c->spool_bandwidth,
+      &c->laminar_pressure, &c->area_a,          &c->area_b,
+      &c->stroke,          &c->length_min,       &c->dead_volume_a,
+      &c->dead_volume_b,   &c->bulk_modulus,     &c->leakage,
+      &substeps,
+  };
+  int have[RIMP_NATTR];
+  for (int i = 0; i < RIMP_NATTR; i++) {
+    have[i] = read_attr(m, instance, kAttributes[i], slots[i]);
+    if (have[i] < 0) return -1;
+  }
+
+  c->actuator = find_actuator(m, instance);
+  if (c->actuator == -2) return -1;
+  if (c->actuator < 0) {
+    mju_warning("rimp.servo_valve: plugin instance %d drives no actuator", instance);
+    return -1;
+  }
+  const char* name = mj_id2name(m, mjOBJ_ACTUATOR, c->actuator);
+  if (!name) name = "(unnamed)";
+  if (m->actuator_outnum[c->actuator] != 1) {
+    mju_warning("rimp.servo_valve: actuator '%s': transmission must have one force output "
+                "(joint, slider-crank or tendon)", name);
+    return -1;
+  }
+
+  if (m->actuator_actnum[c->actuator] != RIMP_NACT || m->actuator_dyntype[c->actuator] != mjDYN_NONE) {
+    mju_warning("rimp.servo_valve: actuator '%s': needs actdim=\"3\" (spool, p_A, p_B) and "
+                "dyntype=\"none\", has actdim %d", name, m->actuator_actnum[c->actuator]);
+    return -1;
+  }
+  REQUIRE(have[7] == 1, "area_a", "given (m^2, or m^3/rad for a rotary actuator)");
+  REQUIRE(have[9] == 1, "stroke", "given (m, or rad for a rotary actuator)");
+  REQUIRE(have[10] == 1, "length_min", "given (actuator length at full retraction, m or rad)");
+  if (!have[8]) c->area_b = c->area_a;
+  if (!have[2]) c->relief_pressure = 1.15 * c->supply_pressure;
+
+  REQUIRE(c->supply_pressure > c->tank_pressure, "supply_pressure", "> tank_pressure (Pa)");
+  REQUIRE(c->tank_pressure >= 0.0, "tank_pressure", ">= 0 (gauge Pa)");
+  REQUIRE(c->relief_pressure >= c->supply_pressure, "relief_pressure", ">= supply_pressure (Pa)");
+  REQUIRE(c->rated_flow > 0.0, "rated_flow", "> 0 (m^3/s)");
+  REQUIRE(c->rated_pressure_drop > 0.0, "rated_pressure_drop", "> 0 (Pa)");
+  REQUIRE(c->spool_bandwidth > 0.0, "spool_bandwidth", "> 0 (Hz)");
+  REQUIRE(c->laminar_pressure > 0.0, "laminar_pressure", "> 0 (Pa)");
+  REQUIRE(c->area_a > 0.0, "area_a", "> 0");
+  REQUIRE(c->area_b > 0.0, "area_b", "> 0");
+  REQUIRE(c->stroke > 0.0, "stroke", "> 0");
+  REQUIRE(c->dead_volume_a > 0.0, "dead_volume_a", "> 0 (m^3)");
+  REQUIRE(c->dead_volume_b > 0.0, "dead_volume_b", "> 0 (m^3)");
+  REQUIRE(c->bulk_modulus > 0.0, "bulk_modulus", "> 0 (Pa)");
+  REQUIRE(c->leakage >= 0.0, "leakage", ">= 0 (m^3/(s Pa))");
+  REQUIRE(substeps >= 1.0 && substeps <= 1000.0 && substeps == floor(substeps), "substeps",
+          "an integer in 1..1000");
+  c->substeps = (int)substeps;
+  REQUIRE(m->opt.integrator == mjINT_EULER || m->opt.integrator == mjINT_IMPLICITFAST ||
+              m->opt.integrator == mjINT_IMPLICIT,
+          "(option integrator)", "Euler, implicit or implicitfast (advance() overwrites act)");
+
+  c->kv = c->rated_flow / sqrt(c->rated_pressure_drop);
+  c->tau = 1.0 / (2.0 * mjPI * c->spool_bandwidth);
+  return 0;
+}
+
+// regularised orifice law: sgn(dp) sqrt(|dp|) for |dp| >> p_lam, linear near 0.
+// q = dp / (dp^2 + p_lam^2)^(1/4); dq/d(dp) returned in *dq
+static double orifice(double dp, double p_lam, double* dq) {
+  double s = dp * dp + p_lam * p_lam;
+  double r = pow(s, -0.25);  // (dp^2 + p_lam^2)^(-1/4)
+  *dq = r * (1.0 - 0.5 * dp * dp / s);
+  return dp * r;
+}
+
+// chamber flows (m^3/s, into the chamber) of the critical-centre valve and their
+// derivatives wrt p_A, p_B. Lands: x>0 opens P->A and B->T, x<0 opens A->T, P->B.
+static void valve_flows(const rimp_config* c, double ps, double x, double pa, double pb,
+                        double* qa, double* qb, double* dqa_dpa, double* dqb_dpb) {
+  double xp = x > 0 ? x : 0.0, xn = x < 0 ? -x : 0.0;
+  double pt = c->tank_pressure, lam = c->laminar_pressure;
+  double d1, d2, d3, d4;
+  double f_pa = orifice(ps - pa, lam, &d1);  // P -> A
+  double f_at = orifice(pa - pt, lam, &d2);  // A -> T
+  double f_pb = orifice(ps - pb, lam, &d3);  // P -> B
+  double f_bt = orifice(pb - pt, lam, &d4);  // B -> T
+  *qa = c->kv * (xp * f_pa - xn * f_at);
+  *qb = c->kv * (xn * f_pb - xp * f_bt);
+  *dqa_dpa = c->kv * (-xp * d1 - xn * d2);
+  *dqb_dpb = c->kv * (-xn * d3 - xp * d4);
+}
+
+static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+// chamber volumes (m^3) at actuator length y
+static void volumes(const rimp_config* c, double y, double* va, double* vb) {
+  double xp = clampd(y - c->length_min, 0.0, c->stroke);
+  *va = c->dead_volume_a + c->area_a * xp;
+  *vb = c->dead_volume_b + c->area_b * (c->stroke - xp);
+}
+
+// pressure rates (Pa/s) and the 2x2 Jacobian J[4] = d(rate)/d(pa, pb)
+static void pressure_rates(const rimp_config* c, double ps, double x, double pa, double pb,
+                           double y, double v, double rate[2], double jac[4]) {
+  double va, vb, qa, qb, dqa, dqb;
+  volumes(c, y, &va, &vb);
+  valve_flows(c, ps, x, pa, pb, &qa, &qb, &dqa, &dqb);
+  double leak = c->leakage * (pa - pb);
+  double ka = c->bulk_modulus / va, kb = c->bulk_modulus / vb;
+  rate[0] = ka * (qa - c->area_a * v - leak);
+  rate[1] = kb * (qb + c->area_b * v + leak);
+  if (jac) {
+    jac[0] = ka * (dqa - c->leakage);
+    jac[1] = ka * c->leakage;
+    jac[2] = kb * c->leakage;
+    jac[3] = kb * (dqb - c->leakage);
+  }
+}
+
+static double ctrl_of(const mjModel* m, const mjData* d, int id) {
+  double u = d->ctrl[id];
+  if (!isfinite(u)) u = 0.0;
+  return clampd(u, -1.0, 1.0);  // normalised valve current
+}
+
+static double supply_of(const mjModel* m, const mjData* d, int instance, const rimp_config* c) {
+  double ps = d->plugin_state[m->plugin_stateadr[instance]];
+  // pressures stay between tank and relief whatever is written at run time
+  if (!isfinite(ps)) ps = c->supply_pressure;
+  return clampd(ps, c->tank_pressure, c->relief_pressure);
+}
+
+// actuator velocity from the current qvel and the moment arms of this step
+static double actuator_velocity_now(const mjModel* m, const mjData* d, int out) {
+  double v = 0.0;
+  int adr = d->moment_rowadr[out], nnz = d->moment_rownnz[out];
+  for (int k = 0; k < nnz; k++) {
+    v += d->actuator_moment[adr + k] * d->qvel[d->moment_colind[adr + k]];
+  }
+  return v;
+}
+
+// ---- callbacks --------------------------------------------------------------
+
+static int sv_nstate(const mjModel* m, int instance) { return 1; }
+
+static int sv_init(const mjModel* m, mjData* d, int instance) {
+  rimp_config* c = (rimp_config*)malloc(sizeof(rimp_config));
+  if (!c) return -1;
+  if (config_from_model(m, instance, c) != 0) {
+    free(c);
+    return -1;
+  }
+  d->plugin_data[instance] = (uintptr_t)c;
+  return 0;
+}
+
+static void sv_destroy(mjData* d, int instance) {
+  free((void*)d->plugin_data[instance]);
+  d->plugin_data[instance] = 0;
+}
+
+static void sv_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data, int instance) {
+  const rimp_config* c = (const rimp_config*)plugin_data;
+  plugin_state[0] = c->supply_pressure;
+}
+
+// true continuous-time rates, for MuJoCo's bookkeeping and finite differences;
+// advance() replaces the explicit update they would give
+static void sv_act_dot(const mjModel* m, mjData* d, int instance) {
+  const rimp_config* c = (const rimp_config*)d->plugin_data[instance];
+  int id = c->actuator, adr = m->actuator_actadr[id], out = m->actuator_outadr[id];
+  double x = d->act[adr], pa = d->act[adr + 1], pb = d->act[adr + 2];
+  double rate[2];
+  pressure_rates(c, supply_of(m, d, instance, c), x, pa, pb, d->actuator_length[out],
+                 d->actuator_velocity[out], rate, NULL);
+  d->act_dot[adr] = (ctrl_of(m, d, id) - x) / c->tau;
+  d->act_dot[adr + 1] = rate[0];
+  d->act_dot[adr + 2] = rate[1];
+}
+
+static void sv_compute(const mjModel* m, mjData* d, int instance, int capability_bit) {
+  const rimp_config* c = (const rimp_config*)d->plugin_data[instance];
+  int id = c->actuator, adr = m->actuator_actadr[id], out = m->actuator_outadr[id];
+  // N along the actuator length (N m for a rotary actuator)
+  d->actuator_force[out] = d->act[adr + 1] * c->area_a - d->act[adr + 2] * c->area_b;
+}
+
+static void sv_advance(const mjModel* m, mjData* d, int instance) {
+  const rimp_config* c = (const rimp_config*)d->plugin_data[instance];
+  int id = c->actuator, adr = m->actuator_actadr[id], out = m->actuator_outadr[id];
+  double h = m->opt.timestep, hs = h / c->substeps;
+  double ps = supply_of(m, d, instance, c), pt = c->tank_pressure, pr = c->relief_pressure;
+
+  // the act values at the start of the step: MuJoCo has just added h*act_dot
+  double x = d->act[adr] - h * d->act_dot[adr];
+  double pa = d->act[adr + 1] - h * d->act_dot[adr + 1];
+  double pb = d->act[adr + 2] - h * d->act_dot[adr + 2];
+  double u = ctrl_of(m, d, id);
+  double v = actuator_velocity_now(m, d, out);  // after this step's velocity update
+  double y = d->actuator_length[out];           // at the start of the step
+  double decay = exp(-hs / c->tau);
+
+  for (int s = 0; s < c->substeps; s++) {
+    // spool: exact for the zero-order-hold current
+    double x_next = u + (x - u) * decay;
+    double x_mid = 0.5 * (x + x_next);
+    double y_mid = y + v * hs * (s + 0.5);
+    double rate[2], jac[4];
+    pressure_rates(c, ps, x_mid, pa, pb, y_mid, v, rate, jac);
+    // (I - hs J) dp = hs rate
+    double a00 = 1.0 - hs * jac[0], a01 = -hs * jac[1];
+    double a10 = -hs * jac[2], a11 = 1.0 - hs * jac[3];
+    double det = a00 * a11 - a01 * a10;
+    double r0 = hs * rate[0], r1 = hs * rate[1];
+    double dpa = (r0 * a11 - a01 * r1) / det;
+    double dpb = (a00 * r1 - a10 * r0) / det;
+    // ideal relief valve and anti-cavitation check valve
+    pa = clampd(pa + dpa, pt, pr);
+    pb = clampd(pb + dpb, pt, pr);
+    x = clampd(x_next, -1.0, 1.0);
+  }
+  d->act[adr] = x;
+  d->act[adr + 1] = pa;
+  d->act[adr + 2] = pb;
+}
+
+mjPLUGIN_LIB_INIT(rimp_servo_valve) {
+  if (mj_version() != mjVERSION_HEADER) {
+    // mjModel/mjData layouts differ between releases: refuse rather than crash
+    mju_warning("rimp.servo_valve was built against MuJoCo %d but runs with MuJoCo %d; "
+                "rebuild the package (pip install --force-reinstall rimp-arm)",
+                mjVERSION_HEADER, mj_version());
+    return;
+  }
+  mjpPlugin plugin;
+  mjp_defaultPlugin(&plugin);
+  plugin.name = "rimp.servo_valve";
+  plugin.capabilityflags |= mjPLUGIN_ACTUATOR;
+  plugin.nattribute = RIMP_NATTR;
+  plugin.attributes = kAttributes;
+  plugin.nstate = sv_nstate;
+  plugin.init = sv_init;
+  plugin.destroy = sv_destroy;
+  plugin.reset = sv_reset;
+  plugin.actuator_act_dot = sv_act_dot;
+  plugin.compute = sv_compute;
+  plugin.advance = sv_advance;
+  mjp_registerPlugin(&plugin);
+}
