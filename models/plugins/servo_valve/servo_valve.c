@@ -57,6 +57,7 @@ typedef struct {
   double bulk_modulus;         // Pa, effective (oil + hoses + walls)
   double leakage;              // m^3/(s Pa), internal (cross-piston) leakage
   int substeps;                // pressure sub-steps per physics step
+  int motor;                   // 1: rotary motor (chamber volumes constant), 0: cylinder
   // derived
   double kv;                   // m^3/(s sqrt(Pa)), orifice coefficient per land
   double tau;                  // s, spool time constant
@@ -69,7 +70,7 @@ static const char* kAttributes[] = {
     "laminar_pressure", "area_a",          "area_b",
     "stroke",          "length_min",       "dead_volume_a",
     "dead_volume_b",   "bulk_modulus",     "leakage",
-    "substeps",
+    "substeps",        "actuator_type",
 };
 #define RIMP_NATTR ((int)(sizeof(kAttributes) / sizeof(kAttributes[0])))
 
@@ -143,9 +144,20 @@ static int config_from_model(const mjModel* m, int instance, rimp_config* c) {
       &substeps,
   };
   int have[RIMP_NATTR];
-  for (int i = 0; i < RIMP_NATTR; i++) {
+  for (int i = 0; i < RIMP_NATTR - 1; i++) {  // actuator_type is a word, read below
     have[i] = read_attr(m, instance, kAttributes[i], slots[i]);
     if (have[i] < 0) return -1;
+  }
+
+  const char* type = mj_getPluginConfig(m, instance, "actuator_type");
+  if (type == NULL || type[0] == '\0' || strcmp(type, "cylinder") == 0) {
+    c->motor = 0;
+  } else if (strcmp(type, "motor") == 0) {
+    c->motor = 1;
+  } else {
+    mju_warning("rimp.servo_valve: config 'actuator_type' = '%s' must be 'cylinder' or 'motor'",
+                type);
+    return -1;
   }
 
   c->actuator = find_actuator(m, instance);
@@ -167,9 +179,15 @@ static int config_from_model(const mjModel* m, int instance, rimp_config* c) {
                 "dyntype=\"none\", has actdim %d", name, m->actuator_actnum[c->actuator]);
     return -1;
   }
-  REQUIRE(have[7] == 1, "area_a", "given (m^2, or m^3/rad for a rotary actuator)");
-  REQUIRE(have[9] == 1, "stroke", "given (m, or rad for a rotary actuator)");
-  REQUIRE(have[10] == 1, "length_min", "given (actuator length at full retraction, m or rad)");
+  REQUIRE(have[7] == 1, "area_a", "given (m^2 for a cylinder, m^3/rad for a motor)");
+  if (c->motor) {
+    REQUIRE(!have[9] && !have[10], "stroke", "absent for actuator_type 'motor' (constant volumes)");
+    c->stroke = 1.0;  // unused
+    c->length_min = 0.0;
+  } else {
+    REQUIRE(have[9] == 1, "stroke", "given for a cylinder (m)");
+    REQUIRE(have[10] == 1, "length_min", "given for a cylinder (actuator length at full retraction, m)");
+  }
   if (!have[8]) c->area_b = c->area_a;
   if (!have[2]) c->relief_pressure = 1.15 * c->supply_pressure;
 
@@ -229,6 +247,11 @@ static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v >
 
 // chamber volumes (m^3) at actuator length y
 static void volumes(const rimp_config* c, double y, double* va, double* vb) {
+  if (c->motor) {
+    *va = c->dead_volume_a;
+    *vb = c->dead_volume_b;
+    return;
+  }
   double xp = clampd(y - c->length_min, 0.0, c->stroke);
   *va = c->dead_volume_a + c->area_a * xp;
   *vb = c->dead_volume_b + c->area_b * (c->stroke - xp);

@@ -1,0 +1,27 @@
+"""rimp-arm: a MuJoCo testbed for decentralised adaptive control of a hydraulic arm."""
+
+from rimp_arm._plugin import PluginVersionError, load_plugin
+from rimp_arm.model import (
+    JOINTS,
+    hold_pressures,
+    load_model,
+    set_arm_pose,
+    set_payload_mass,
+    set_supply_pressure,
+    supply_pressure_adr,
+    valve_params,
+)
+
+__all__ = [
+    "JOINTS",
+    "PluginVersionError",
+    "hold_pressures",
+    "load_model",
+    "load_plugin",
+    "set_arm_pose",
+    "set_payload_mass",
+    "set_supply_pressure",
+    "supply_pressure_adr",
+    "valve_params",
+]
+__version__ = "0.1.0"
