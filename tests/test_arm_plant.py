@@ -1,0 +1,156 @@
+"""The plant on the full arm: flow-source behaviour, supply-pressure sqrt law, holding,
+robustness. References: the conceptual models (3)/(5) of the paper and the orifice law."""
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import step_response
+
+import rimp_arm
+from rimp_arm.identify import fit_conceptual_model, rise_time_63
+
+JOINTS = rimp_arm.JOINTS
+DT = 0.001
+
+
+@pytest.mark.parametrize("joint", range(3), ids=JOINTS)
+def test_velocity_proportional_to_current(arm_model, joint):
+    """Model (5): steady joint velocity ~ valve current (two levels, ratio within 10%)."""
+    v1, _, _ = step_response(arm_model, joint, 0.1, nstep=250)
+    v2, _, _ = step_response(arm_model, joint, 0.3, nstep=250)
+    g1 = v1[-100:].mean() / 0.1
+    g2 = v2[-100:].mean() / 0.3
+    assert g1 > 0 and g2 > 0
+    assert abs(g2 / g1 - 1.0) < 0.10, (g1, g2)
+
+
+@pytest.mark.parametrize("joint", range(3), ids=JOINTS)
+@pytest.mark.parametrize("current", [0.1, 0.3, -0.3])
+def test_conceptual_time_constant(arm_model, joint, current):
+    """The paper: fitting model (3) gives "time constants" J/g of 1-2 ms; ours must be <= 5 ms.
+
+    Also the fitted velocity gain 1/g must match the measured steady velocity within 15%,
+    so the fit describes the response rather than noise.
+    """
+    v, _, _ = step_response(arm_model, joint, current, nstep=200)
+    u = np.full(v.shape, current)
+    fit = fit_conceptual_model(u, v, DT)
+    assert 0 < fit.tau_s <= 5e-3, fit
+    steady = v[-80:].mean()
+    assert abs(fit.velocity_gain * current / steady - 1.0) < 0.15
+    # the 63% rise time is bounded too (it includes the spool lag and the oil-column resonance)
+    assert rise_time_63(v, DT, steady) <= 10e-3
+
+
+def test_supply_drop_follows_sqrt_law(arm_model):
+    """-20% supply at the same current lowers the shoulder's velocity as the orifice law says:
+    v ~ sqrt(p_s - p_A) for flow P->A, with p_A measured (load pressure)."""
+    joint, current = 1, 0.3
+    adr = arm_model.actuator_actadr[joint]
+
+    v_nom, act_nom, _ = step_response(arm_model, joint, current, nstep=250)
+    d = mujoco.MjData(arm_model)
+    mujoco.mj_resetDataKeyframe(arm_model, d, arm_model.key("home").id)
+    ps = 0.8 * 14e6
+    rimp_arm.set_supply_pressure(arm_model, d, ps)
+    d.act[:] = rimp_arm.hold_pressures(arm_model, d, supply=np.full(3, ps))
+    v_low = np.empty(250)
+    act_low = np.empty((250, arm_model.na))
+    for k in range(250):
+        d.ctrl[:] = 0
+        d.ctrl[joint] = current
+        mujoco.mj_step(arm_model, d)
+        v_low[k] = d.qvel[joint]
+        act_low[k] = d.act
+    vn, vl = v_nom[-100:].mean(), v_low[-100:].mean()
+    pa_n, pa_l = act_nom[-100:, adr + 1].mean(), act_low[-100:, adr + 1].mean()
+    predicted = np.sqrt((ps - pa_l) / (14e6 - pa_n))
+    assert vl < vn
+    assert abs((vl / vn) / predicted - 1.0) < 0.03, (vl / vn, predicted)
+    # and roughly sqrt(0.8) because the load pressure is a modest part of p_s
+    assert 0.80 < vl / vn < 0.95
+
+
+def test_closed_valve_holds_heavy_payload():
+    """With the valves closed the arm holds a 40 kg payload: drift < 0.25 encoder LSB
+    (12 bit) in 2 s; only the oil column compresses."""
+    model = rimp_arm.load_model(payload_mass=40.0)
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
+    q0 = d.qpos[:3].copy()
+    for _ in range(2000):
+        mujoco.mj_step(model, d)
+    lsb = 2 * np.pi / 4096
+    assert np.all(np.abs(d.qpos[:3] - q0) < 0.25 * lsb)
+    assert d.eq_active[model.equality("payload_weld").id]
+    # the payload stays on the flange
+    fore = d.body("forearm")
+    flange = fore.xpos + fore.xmat.reshape(3, 3) @ np.array(rimp_arm.model.PAYLOAD_OFFSET_M)
+    assert np.linalg.norm(d.body("payload").xpos - flange) < 1e-3
+
+
+def test_hold_bound_detects_a_leaking_valve():
+    """Control for the test above: a valve left open by 1% of its current (a null offset)
+    drifts beyond the same bound, so the bound can fail."""
+    model = rimp_arm.load_model(payload_mass=40.0)
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
+    q0 = d.qpos[:3].copy()
+    d.ctrl[:] = 0.01
+    for _ in range(2000):
+        mujoco.mj_step(model, d)
+    assert np.all(np.abs(d.qpos[:3] - q0) > 0.25 * 2 * np.pi / 4096)
+
+
+def test_random_commands_robust(arm_model):
+    """10 s of random valve commands: finite, no MuJoCo warnings, pressures in [tank, relief]."""
+    rng = np.random.default_rng(7)
+    d = mujoco.MjData(arm_model)
+    mujoco.mj_resetDataKeyframe(arm_model, d, arm_model.key("home").id)
+    params = rimp_arm.valve_params(arm_model)
+    lo = np.array([p.tank_pressure for p in params])
+    hi = np.array([p.relief_pressure for p in params])
+    u = np.zeros(3)
+    for k in range(10_000):
+        if k % 40 == 0:
+            u = rng.uniform(-1, 1, 3) * np.array([0.5, 0.6, 0.6])
+            # keep away from the joint limits: steer back towards home
+            u -= 2.0 * (d.qpos[:3] - np.array(rimp_arm.model.HOME_QPOS))
+            u = np.clip(u, -1, 1)
+        d.ctrl[:] = u
+        mujoco.mj_step(arm_model, d)
+        if k % 10 == 0:
+            p = d.act.reshape(3, 3)[:, 1:]
+            assert np.all(p >= lo[:, None] - 1e-6) and np.all(p <= hi[:, None] + 1e-6)
+    assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.act))
+    assert d.warning.number.sum() == 0
+
+
+def test_scene_conventions():
+    """Static scene compiles; every joint, actuator and body is named; names as documented."""
+    rimp_arm.load_plugin()
+    scene = mujoco.MjModel.from_xml_path(str(rimp_arm.model.SCENE_XML))
+    assert [scene.joint(i).name for i in range(scene.njnt)] == list(JOINTS)
+    assert [scene.actuator(i).name for i in range(scene.nu)] == list(JOINTS)
+    assert all(scene.body(i).name for i in range(scene.nbody))
+    assert scene.opt.timestep == 0.001
+    assert scene.site("tool").id >= 0
+    model = rimp_arm.load_model()
+    assert model.equality("payload_weld").id >= 0
+    assert model.key("home").id >= 0
+    assert all(model.body(i).name for i in range(model.nbody))
+
+
+def test_load_model_overrides():
+    m = rimp_arm.load_model(supply_pressure=10e6, payload_mass=33.0)
+    assert all(p.supply_pressure == 10e6 for p in rimp_arm.valve_params(m))
+    d = mujoco.MjData(m)
+    assert np.allclose(d.plugin_state[rimp_arm.supply_pressure_adr(m)], 10e6)
+    assert m.body("payload").mass[0] == pytest.approx(33.0)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="supply_pressure"):
+            rimp_arm.load_model(supply_pressure=bad)
+        with pytest.raises(ValueError, match="payload_mass"):
+            rimp_arm.load_model(payload_mass=bad)
+    with pytest.raises(ValueError, match="allowed: hydraulic"):
+        rimp_arm.load_model("pneumatic")
