@@ -1,0 +1,12 @@
+"""Bundled control laws (installed as `rimp_arm.controllers`). To add one: a new module
+with a `Controller` subclass, and an entry in REGISTRY below."""
+
+from .base import Controller, Param, validate_params
+from .classical_p import ClassicalP
+from .sampled_proportional import FixedP, SampledProportional
+
+REGISTRY: dict[str, type[Controller]] = {
+    cls.name: cls for cls in (ClassicalP, FixedP, SampledProportional)
+}
+
+__all__ = ["REGISTRY", "Controller", "Param", "validate_params"]

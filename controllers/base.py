@@ -1,0 +1,128 @@
+"""Controller interface: per-joint (decentralised) sampled-data laws, vectorised.
+
+A controller sees, at each sampling instant t_k, for every channel (one joint of one
+simulation) only that channel's encoder reading psi(t_k), its reference samples
+r(t_k), r(t_k + dt), ..., r(t_k + preview dt), and its own internal state. It returns the
+valve-current profile u(t_k + tau), 0 < tau <= dt, for the next interval on the physics
+grid. This module must not import mujoco or any logger (one-way dependencies).
+
+Decentralisation is structural: the engine flattens (nsim, njoint) into channels and
+per-joint parameters into per-channel arrays; a law is written elementwise over channels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Param:
+    """A law parameter: `kind` is "float" or "bool"; per-joint floats accept a scalar or
+    one value per joint. `positive` requires > 0."""
+
+    default: Any
+    doc: str
+    kind: str = "float"
+    per_joint: bool = True
+    positive: bool = True
+
+
+class Controller:
+    """Base class. Subclasses set `name`, `params`, `preview`, and implement `_law`."""
+
+    name: ClassVar[str] = ""
+    #: how many reference samples beyond r(t_k) the law needs (r(t_k + i dt), i = 1..preview)
+    preview: ClassVar[int] = 0
+    params: ClassVar[Mapping[str, Param]] = {}
+    #: default sampling period (s)
+    default_period: ClassVar[float] = 0.05
+
+    def __init__(self, period: float, njoint: int, lsb: float, **params: Any) -> None:
+        """period: sampling period dt (s); lsb: encoder resolution (rad); params: the law's
+        parameters (validated by the scenario loader; unknown names raise KeyError)."""
+        unknown = set(params) - set(self.params)
+        if unknown:
+            raise KeyError(f"unknown parameter(s) {sorted(unknown)} for {self.name}")
+        self.period = float(period)
+        self.njoint = int(njoint)
+        self.lsb = float(lsb)
+        self.values: dict[str, Any] = {}
+        for key, spec in self.params.items():
+            value = params.get(key, spec.default)
+            if spec.kind == "float" and spec.per_joint:
+                arr = np.broadcast_to(np.asarray(value, dtype=float), (self.njoint,)).copy()
+                self.values[key] = arr
+            else:
+                self.values[key] = value
+        self.nsim = 0
+
+    def reset(self, nsim: int) -> None:
+        """Start nsim independent copies of the law (one per simulation)."""
+        self.nsim = int(nsim)
+
+    def per_channel(self, key: str) -> np.ndarray:
+        """A per-joint parameter as an (nsim, njoint) array."""
+        return np.broadcast_to(self.values[key], (self.nsim, self.njoint))
+
+    def step(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
+        """One sampling instant.
+
+        psi: (nsim, njoint) encoder readings at t_k (rad, quantised).
+        ref: (nsim, njoint, 1 + preview) reference r(t_k + i dt), i = 0..preview (rad).
+        nstep: physics steps in the interval.
+        Returns the valve-current profile, (nsim, nstep, njoint), for
+        tau = h, 2h, ..., dt (h the physics step), in [-1, 1].
+        """
+        if ref.shape[-1] < 1 + self.preview:
+            raise ValueError(f"{self.name} needs {self.preview} preview samples")
+        u = self._law(psi, ref, nstep)
+        return np.clip(u, -1.0, 1.0)
+
+    def _law(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Internal state for logs and metrics: name -> (nsim, njoint) array."""
+        return {}
+
+
+def sgn(x: np.ndarray) -> np.ndarray:
+    """sgn with sgn(0) = 0, as in eqs. (23), (26)."""
+    return np.sign(x)
+
+
+def hold(u: np.ndarray, nstep: int) -> np.ndarray:
+    """A constant profile over the interval: (nsim, njoint) -> (nsim, nstep, njoint)."""
+    return np.repeat(u[:, None, :], nstep, axis=1)
+
+
+def validate_params(cls: type[Controller], params: Mapping[str, Any], njoint: int) -> list[str]:
+    """Problems with params for cls, as messages naming the key and what is allowed."""
+    problems = []
+    for key, value in params.items():
+        spec = cls.params.get(key)
+        if spec is None:
+            allowed = ", ".join(sorted(cls.params)) or "(none)"
+            problems.append(f"{key}: unknown parameter of {cls.name}; allowed: {allowed}")
+            continue
+        if spec.kind == "bool":
+            if not isinstance(value, bool):
+                problems.append(f"{key}: must be true or false, got {value!r}")
+            continue
+        values: Sequence[Any] = value if isinstance(value, list) else [value]
+        if isinstance(value, list) and (not spec.per_joint or len(value) != njoint):
+            what = f"a list of {njoint} numbers or one number" if spec.per_joint else "a number"
+            problems.append(f"{key}: must be {what}, got {value!r}")
+            continue
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+                problems.append(f"{key}: must be a finite number, got {v!r}")
+                break
+            if spec.positive and v <= 0:
+                problems.append(f"{key}: must be > 0, got {v!r}")
+                break
+    return problems

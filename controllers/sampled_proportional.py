@@ -1,0 +1,87 @@
+"""Case (ii) of section 4: law (24) with the adaptive gain (23), and `fixed_p`, the same law
+without adaptation.
+
+(24)  u(t + tau) = K_p(t) [r(t + dt) - psi(t)] / dt,  0 < tau <= dt   (printed "/t" is "/dt")
+(23)  K_p(t + dt) = K_p(t) + gamma K_p(t) sgn eps(t),  eps(t) = r(t) - psi(t)
+
+K_p (unit valve current per rad/s) is the inverse of the joint's velocity gain 1/g of
+model (5): with K_p = g the joint lands on r(t + dt). As printed, (23) raises K_p whenever
+the joint is behind in the positive sense. For a joint commanded to move in the negative
+direction a lagging joint has eps < 0, and (23) lowers the gain: the wrong way. The
+gradient of the one-step error e(t+dt) = d - G K_p d / dt with respect to K_p is
+-(G/dt) d, with d = r(t+dt) - psi(t) the commanded displacement, so descent on e^2/2 moves
+K_p along sgn(eps) sgn(d). That direction-aware form is the default; `literal_sign = true`
+gives the printed form.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Controller, Param, hold, sgn
+
+NOMINAL_KP = [0.85, 1.25, 0.56]  # 1/(nominal velocity gain), s per rad; model README
+
+
+class FixedP(Controller):
+    """Law (24) with a constant gain: the paper's law without adaptation."""
+
+    name = "fixed_p"
+    preview = 1
+    params = {"kp": Param(NOMINAL_KP, "gain K_p of (24) (unit current per rad/s)")}
+
+    def reset(self, nsim: int) -> None:
+        super().reset(nsim)
+        self.kp = np.array(self.per_channel("kp"), dtype=float)
+
+    def _law(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
+        # eq. (24)
+        return hold(self.kp * (ref[..., 1] - psi) / self.period, nstep)
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {"kp": self.kp.copy()}
+
+
+class SampledProportional(FixedP):
+    """Case (ii): law (24) with adaptation (23)."""
+
+    name = "sampled_proportional"
+    params = {
+        "kp": Param(NOMINAL_KP, "initial gain K_p(t0) of (24) (unit current per rad/s)"),
+        "gamma": Param(0.05, "adaptation step gamma of (23) (dimensionless, > 0)"),
+        "literal_sign": Param(
+            False, "use sgn eps as printed in (23) instead of sgn(eps) sgn(d)", kind="bool"
+        ),
+        "deadband_lsb": Param(
+            0.0,
+            "no adaptation while |eps| <= deadband (encoder LSBs); 0 is the paper's law",
+            positive=False,
+        ),
+        "kp_min_ratio": Param(0.2, "lower bound of K_p as a fraction of the initial K_p"),
+        "kp_max_ratio": Param(5.0, "upper bound of K_p as a multiple of the initial K_p"),
+    }
+
+    def reset(self, nsim: int) -> None:
+        super().reset(nsim)
+        self.kp0 = self.kp.copy()
+        self.last_d = np.zeros_like(self.kp)  # commanded displacement of the last interval
+        self.started = False
+
+    def _adapt(self, eps: np.ndarray) -> None:
+        # eq. (23), with the sign choice documented above
+        s = sgn(eps)
+        s = np.where(np.abs(eps) <= self.per_channel("deadband_lsb") * self.lsb, 0.0, s)
+        if not self.values["literal_sign"]:
+            s = s * sgn(self.last_d)
+        kp = self.kp + self.per_channel("gamma") * self.kp * s
+        lo = self.kp0 * self.per_channel("kp_min_ratio")
+        hi = self.kp0 * self.per_channel("kp_max_ratio")
+        self.kp = np.clip(kp, lo, hi)
+
+    def _law(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
+        if self.started:  # eps(t) judges the gain used over the last interval
+            self._adapt(ref[..., 0] - psi)
+        self.started = True
+        d = ref[..., 1] - psi
+        self.last_d = d
+        return hold(self.kp * d / self.period, nstep)

@@ -1,0 +1,344 @@
+"""Scenario files (TOML): loading, `--set` overrides and validation.
+
+Every key is declared below with its type and what is allowed; unknown keys are errors.
+Errors are `ScenarioError`s whose message names the file, the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rimp_arm.controllers import REGISTRY, validate_params
+
+SCENARIOS_DIR = Path(__file__).resolve().parent / "scenarios"
+if not SCENARIOS_DIR.is_dir():  # source tree (editable install)
+    SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+EVENT_TYPES = ("payload_drop", "payload_pickup", "supply_pressure")
+REFERENCE_TYPES = ("joint_spline", "cartesian_line", "cartesian_circle")
+
+
+#: an override value that removes the key
+DELETE = object()
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run; the message names file, key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Key:
+    check: Callable[[Any], bool]
+    allowed: str
+    default: Any = None
+    required: bool = False
+    doc: str = ""
+
+
+def _num(lo: float | None = None, hi: float | None = None, strict_lo: bool = True):
+    def check(v: Any) -> bool:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            return False
+        if lo is not None and (v <= lo if strict_lo else v < lo):
+            return False
+        return hi is None or v <= hi
+
+    return check
+
+
+def _int(lo: int, hi: int):
+    return lambda v: isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
+
+
+def _vec(n: int):
+    return lambda v: isinstance(v, list) and len(v) == n and all(_num(None)(x) for x in v)
+
+
+def _points(v: Any) -> bool:
+    return (isinstance(v, list) and len(v) >= 2
+            and all(isinstance(p, list) and len(p) == 3 and all(_num(None)(x) for x in p)
+                    for p in v))
+
+
+def _times(v: Any) -> bool:
+    return isinstance(v, list) and len(v) >= 2 and all(_num(None)(x) for x in v)
+
+
+def _choice(*options: str):
+    return lambda v: v in options
+
+
+def _str(v: Any) -> bool:
+    return isinstance(v, str) and v != ""
+
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "scenario": {
+        "name": Key(_str, "a non-empty string", required=True),
+        "description": Key(lambda v: isinstance(v, str), "a string", ""),
+        "duration": Key(_num(0.0), "a number of seconds > 0", required=True),
+        "model": Key(_choice("hydraulic"), '"hydraulic"', "hydraulic"),
+        "seed": Key(_int(0, 2**63 - 1), "an integer >= 0", 0),
+        "nsim": Key(_int(1, 100_000), "an integer in 1..100000", 1),
+    },
+    "plant": {
+        "supply_pressure": Key(_num(0.0), "a pressure in Pa > 0", None),
+        "payload_mass": Key(_num(0.0), "a mass in kg > 0", None),
+        "encoder_bits": Key(_int(4, 24), "an integer in 4..24 (bits per revolution)", 12),
+    },
+    "reference": {
+        "type": Key(_choice(*REFERENCE_TYPES), " | ".join(f'"{t}"' for t in REFERENCE_TYPES),
+                    required=True),
+        "case": Key(_choice("A", "B"), '"A" (known in advance) or "B" (given online)', "A"),
+        "preview": Key(_int(0, 100), "an integer in 0..100 (samples)", None),
+        # joint_spline
+        "times": Key(_times, "a list of >= 2 times (s), starting at 0, increasing", None),
+        "waypoints": Key(_points, "a list of [waist, shoulder, elbow] (rad), one per time",
+                         None),
+        # cartesian_line
+        "start": Key(_vec(3), "[x, y, z] in m", None),
+        "end": Key(_vec(3), "[x, y, z] in m", None),
+        "legs": Key(_int(1, 1000), "an integer >= 1 (2 = there and back)", 1),
+        # cartesian_circle
+        "center": Key(_vec(3), "[x, y, z] in m", None),
+        "radius": Key(_num(0.0), "a radius in m > 0", None),
+        "normal": Key(_vec(3), "[nx, ny, nz], not zero", [0.0, 0.0, 1.0]),
+        "turns": Key(_num(0.0), "a number of turns > 0", 1.0),
+        # both Cartesian paths
+        "speed": Key(_num(0.0), "a peak tool speed in m/s > 0", None),
+    },
+    "controller": {
+        "name": Key(lambda v: v in REGISTRY, " | ".join(f'"{n}"' for n in REGISTRY),
+                    required=True),
+        "period": Key(_num(0.0), "a sampling period in s > 0 (a multiple of the timestep)",
+                      None),
+    },
+    "metrics": {
+        "settle": Key(_num(0.0, strict_lo=False),
+                      "a time in s >= 0 excluded from the 'after transient' figures", 1.0),
+        "window": Key(_num(0.0), "the length in s of the before/after windows of events",
+                      2.0),
+    },
+}
+
+EVENT_KEYS: dict[str, Key] = {
+    "t": Key(_num(0.0, strict_lo=False), "a time in s >= 0, a multiple of the timestep",
+             required=True),
+    "type": Key(_choice(*EVENT_TYPES), " | ".join(f'"{t}"' for t in EVENT_TYPES),
+                required=True),
+    "scale": Key(_num(0.0), "a factor > 0 of the nominal supply pressure", None),
+}
+
+REQUIRED_REFERENCE_KEYS = {
+    "joint_spline": ("times", "waypoints"),
+    "cartesian_line": ("start", "end", "speed"),
+    "cartesian_circle": ("center", "radius", "speed"),
+}
+
+
+@dataclass
+class Scenario:
+    """A validated scenario: `data` holds every table with defaults filled in."""
+
+    path: str
+    text: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, section: str) -> Any:
+        return self.data[section]
+
+    @property
+    def name(self) -> str:
+        return self.data["scenario"]["name"]
+
+
+def bundled() -> dict[str, Path]:
+    """Bundled scenario names -> files."""
+    return {p.stem: p for p in sorted(SCENARIOS_DIR.glob("*.toml"))}
+
+
+def resolve(name_or_path: str) -> Path:
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"{name_or_path}: no such scenario file")
+        return path
+    found = bundled().get(name_or_path)
+    if found is None:
+        names = ", ".join(bundled()) or "(none)"
+        raise ScenarioError(f"{name_or_path}: no bundled scenario of that name; bundled: {names}")
+    return found
+
+
+def parse_value(text: str) -> Any:
+    """A --set value as TOML (numbers, booleans, lists, quoted strings), else a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], where: str) -> None:
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        if len(parts) != 2 or not all(parts):
+            raise ScenarioError(f"{where}: --set {dotted}: use section.key=value")
+        section, key = parts
+        table = raw.setdefault(section, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{where}: --set {dotted}: [{section}] is not a table")
+        if value is DELETE:
+            table.pop(key, None)
+        else:
+            table[key] = value
+
+
+def load(name_or_path: str, overrides: Mapping[str, Any] | None = None,
+         timestep: float = 0.001) -> Scenario:
+    """Load, override (`{"section.key": value}`) and validate a scenario."""
+    path = resolve(name_or_path)
+    text = path.read_text()
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    apply_overrides(raw, overrides or {}, str(path))
+    return validate(raw, str(path), text, timestep)
+
+
+def _err(where: str, key: str, allowed: str, value: Any = None, got: bool = True) -> ScenarioError:
+    tail = f", got {value!r}" if got else ""
+    return ScenarioError(f"{where}: {key}: must be {allowed}{tail}")
+
+
+def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 0.001) -> Scenario:
+    raw = copy.deepcopy(raw)
+    data: dict[str, Any] = {}
+    allowed_sections = [*SCHEMA, "events"]
+    for section in raw:
+        if section not in allowed_sections:
+            raise ScenarioError(
+                f"{where}: [{section}]: unknown table; allowed: "
+                + ", ".join(f"[{s}]" for s in SCHEMA) + ", [[events]]"
+            )
+    for section, keys in SCHEMA.items():
+        table = raw.get(section, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{where}: [{section}] must be a table")
+        out: dict[str, Any] = {}
+        for key, value in table.items():
+            spec = keys.get(key)
+            if spec is None:
+                if section == "controller":
+                    out[key] = value  # a law parameter, checked against the law below
+                    continue
+                raise ScenarioError(
+                    f"{where}: [{section}].{key}: unknown key; allowed: {', '.join(keys)}"
+                )
+            if not spec.check(value):
+                raise _err(where, f"[{section}].{key}", spec.allowed, value)
+            out[key] = value
+        for key, spec in keys.items():
+            if key not in out:
+                if spec.required:
+                    raise _err(where, f"[{section}].{key}", spec.allowed, got=False)
+                out[key] = spec.default
+        data[section] = out
+
+    ref = data["reference"]
+    for key in REQUIRED_REFERENCE_KEYS[ref["type"]]:
+        if ref[key] is None:
+            raise ScenarioError(
+                f"{where}: [reference].{key}: required for type = \"{ref['type']}\"; must be "
+                f"{SCHEMA['reference'][key].allowed}"
+            )
+    used = set(REQUIRED_REFERENCE_KEYS[ref["type"]]) | {"type", "case", "preview"}
+    used |= {"legs"} if ref["type"] == "cartesian_line" else set()
+    used |= {"normal", "turns"} if ref["type"] == "cartesian_circle" else set()
+    for key in set(raw.get("reference", {})) - used:
+        raise ScenarioError(
+            f"{where}: [reference].{key}: not a key of type = \"{ref['type']}\"; allowed: "
+            + ", ".join(sorted(used))
+        )
+    if ref["type"] == "joint_spline":
+        t = ref["times"]
+        if t[0] != 0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
+            raise _err(where, "[reference].times", SCHEMA["reference"]["times"].allowed, t)
+        if len(ref["waypoints"]) != len(t):
+            raise ScenarioError(
+                f"{where}: [reference].waypoints: must have one point per time "
+                f"({len(t)}), got {len(ref['waypoints'])}"
+            )
+
+    ctrl = data["controller"]
+    cls = REGISTRY[ctrl["name"]]
+    law_params = {k: v for k, v in ctrl.items() if k not in SCHEMA["controller"]}
+    problems = validate_params(cls, law_params, njoint=3)
+    if problems:
+        raise ScenarioError(f"{where}: [controller].{problems[0]}")
+    if ctrl["period"] is None:
+        ctrl["period"] = cls.default_period
+    _check_multiple(where, "[controller].period", ctrl["period"], timestep)
+    if ref["case"] == "B":
+        preview = ref["preview"] if ref["preview"] is not None else 0
+        if cls.preview > preview:
+            raise ScenarioError(
+                f"{where}: [reference].preview: {ctrl['name']} needs {cls.preview} preview "
+                f"sample(s) of r in case B, the scenario gives {preview}; allowed: >= "
+                f"{cls.preview}"
+            )
+    elif ref["preview"] is not None:
+        raise ScenarioError(
+            f"{where}: [reference].preview: only for case = \"B\" (in case A the whole path "
+            "is known)"
+        )
+
+    events = raw.get("events", [])
+    if not isinstance(events, list):
+        raise ScenarioError(f"{where}: events: must be an array of tables [[events]]")
+    out_events = []
+    for i, ev in enumerate(events):
+        label = f"[[events]] #{i + 1}"
+        if not isinstance(ev, dict):
+            raise ScenarioError(f"{where}: {label}: must be a table")
+        for key, value in ev.items():
+            spec = EVENT_KEYS.get(key)
+            if spec is None:
+                raise ScenarioError(
+                    f"{where}: {label}.{key}: unknown key; allowed: {', '.join(EVENT_KEYS)}"
+                )
+            if not spec.check(value):
+                raise _err(where, f"{label}.{key}", spec.allowed, value)
+        for key, spec in EVENT_KEYS.items():
+            if spec.required and key not in ev:
+                raise _err(where, f"{label}.{key}", spec.allowed, got=False)
+        if ev["type"] == "supply_pressure" and "scale" not in ev:
+            raise _err(where, f"{label}.scale", EVENT_KEYS["scale"].allowed, got=False)
+        if ev["type"] != "supply_pressure" and "scale" in ev:
+            raise ScenarioError(f"{where}: {label}.scale: only for type = \"supply_pressure\"")
+        if ev["t"] > data["scenario"]["duration"]:
+            raise ScenarioError(
+                f"{where}: {label}.t: must be <= [scenario].duration "
+                f"({data['scenario']['duration']}), got {ev['t']!r}"
+            )
+        _check_multiple(where, f"{label}.t", ev["t"], timestep, allow_zero=True)
+        out_events.append({"scale": None, **ev})
+    data["events"] = sorted(out_events, key=lambda e: e["t"])
+    _check_multiple(where, "[scenario].duration", data["scenario"]["duration"], timestep)
+    return Scenario(path=where, text=text, data=data)
+
+
+def _check_multiple(where: str, key: str, value: float, timestep: float,
+                    allow_zero: bool = False) -> None:
+    n = value / timestep
+    if (n < 1 and not (allow_zero and value == 0)) or abs(n - round(n)) > 1e-6:
+        raise ScenarioError(
+            f"{where}: {key}: must be a whole multiple of the physics timestep "
+            f"{timestep} s, got {value!r}"
+        )

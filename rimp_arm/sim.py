@@ -1,0 +1,177 @@
+"""The simulation engine: nsim simulations of one model on `mujoco.batch.Batch`.
+
+Physics runs at the model's timestep (1 kHz); one controller interval is one
+`Batch.rollout` with that interval's control profile. Events (payload drop / pick-up,
+supply-pressure steps) happen at physics-step boundaries: the runner splits an interval
+that contains one. This module never imports loggers; it hands records to the caller.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from mujoco.batch import Batch
+
+from rimp_arm.model import JOINTS, hold_pressures, set_arm_pose, supply_pressure_adr, valve_params
+
+#: what every rollout records, (nsim, nstep, ...) each
+RECORD = ("qpos", "qvel", "act", "actuator_force", "site_xpos")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Per-simulation plant parameters: supply pressure (Pa) and payload mass (kg)."""
+
+    supply_pressure: np.ndarray  # (nsim,)
+    payload_mass: np.ndarray  # (nsim,)
+
+
+def steps_per_period(period: float, timestep: float, what: str = "period") -> int:
+    """Whole number of physics steps in `period` (s); ValueError if it is not one."""
+    n = period / timestep
+    k = int(round(n))
+    if k < 1 or abs(n - k) > 1e-9 * max(1.0, n):
+        raise ValueError(
+            f"{what} {period!r} s is not a whole number of physics steps of {timestep!r} s"
+        )
+    return k
+
+
+class Simulator:
+    """nsim simulations of `model` (the arm with its servo-valve plugin)."""
+
+    def __init__(self, model: mujoco.MjModel, nsim: int = 1, nthread: int = 1) -> None:
+        if nsim < 1:
+            raise ValueError(f"nsim must be >= 1, got {nsim}")
+        self.model = model
+        self.nsim = int(nsim)
+        self.batch = Batch(model, self.nsim, nthread=nthread)
+        self.timestep = float(model.opt.timestep)
+        self.arm_qpos_adr = np.array([model.joint(j).qposadr[0] for j in JOINTS])
+        self.arm_dof_adr = np.array([model.joint(j).dofadr[0] for j in JOINTS])
+        self.weld = model.equality("payload_weld").id
+        self.payload = model.body("payload").id
+        self._supply_adr = supply_pressure_adr(model)
+        self.nominal_supply = np.array([p.supply_pressure for p in valve_params(model)])
+        self._inertia_per_kg = model.body_inertia[self.payload] / model.body_mass[self.payload]
+        self._scratch = mujoco.MjData(model)
+        self.step_count = 0
+        self._out: dict[int, dict[str, np.ndarray]] = {}
+
+    # --- per-simulation parameters -------------------------------------------------
+
+    @property
+    def supply_pressure(self) -> np.ndarray:
+        """Live supply pressure (Pa), (nsim, nu): a view; writes take effect next step."""
+        return self.batch.bind("plugin_state")[:, self._supply_adr]
+
+    def set_supply_pressure(self, pressure_pa) -> None:
+        """Live supply pressure (Pa): scalar, (nsim,) or (nsim, nu); from the next step."""
+        p = np.asarray(pressure_pa, dtype=float)
+        if p.ndim == 1:
+            p = p[:, None]
+        self.batch.bind("plugin_state")[:, self._supply_adr] = np.broadcast_to(
+            p, (self.nsim, len(self._supply_adr))
+        )
+
+    def set_payload_mass(self, mass_kg) -> None:
+        """Payload mass per simulation (kg), inertia scaled with it; runs set_const."""
+        mass = np.broadcast_to(np.asarray(mass_kg, dtype=float), (self.nsim,))
+        if np.any(~np.isfinite(mass)) or np.any(mass <= 0):
+            raise ValueError(f"payload_mass must be > 0 kg, got {mass_kg!r}")
+        self.batch.body("payload").mass = mass[:, None]
+        self.batch.body("payload").inertia = mass[:, None] * self._inertia_per_kg
+        self.batch.set_const()
+
+    def payload_mass(self) -> np.ndarray:
+        m = self.batch.expanded("body_mass")
+        if m is None:
+            return np.full(self.nsim, self.model.body_mass[self.payload])
+        return m[:, self.payload].copy()
+
+    def weld_active(self) -> np.ndarray:
+        return self.batch.bind("eq_active")[:, self.weld] != 0
+
+    # --- state -----------------------------------------------------------------------
+
+    def reset(self, arm_qpos, params: PlantParams | None = None) -> None:
+        """All simulations at rest at arm_qpos (rad), payload welded on, pressures that hold
+        the arm (per simulation, from its payload mass and supply pressure)."""
+        self.batch.reset(keyframe=self.model.key("home").id)
+        if params is not None:
+            self.set_payload_mass(params.payload_mass)
+            self.set_supply_pressure(params.supply_pressure)
+        masses = self.payload_mass()
+        supply = self.supply_pressure.copy()
+        qpos, act = self.batch.bind("qpos"), self.batch.bind("act")
+        cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        for i in range(self.nsim):
+            key = (float(masses[i]), *map(float, supply[i]))
+            if key not in cache:
+                model = self.batch.get_model(i)
+                d = self._scratch
+                mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
+                set_arm_pose(model, d, arm_qpos)
+                d.act[:] = hold_pressures(model, d, supply=supply[i])
+                cache[key] = (d.qpos.copy(), d.act.copy())
+            qpos[i], act[i] = cache[key]
+        self.batch.bind("qvel")[:] = 0.0
+        self.batch.bind("ctrl")[:] = 0.0
+        self.batch.forward()
+        self.step_count = 0
+
+    def arm_qpos(self) -> np.ndarray:
+        """Joint positions (rad), (nsim, 3)."""
+        return self.batch.bind("qpos")[:, self.arm_qpos_adr].copy()
+
+    # --- stepping ----------------------------------------------------------------------
+
+    def rollout(self, control: np.ndarray) -> dict[str, np.ndarray]:
+        """Advance every simulation by control.shape[1] physics steps with the valve
+        currents control (nsim, nstep, nu). Returns the records of RECORD, (nsim, nstep,
+        ...), in buffers reused by the next call of the same length (copy to keep)."""
+        nstep = control.shape[1]
+        out = self._out.get(nstep)
+        if out is None:
+            out = {}
+            for name in RECORD:
+                shape = getattr(self._scratch, name).shape
+                out[name] = np.empty((self.nsim, nstep, *shape), dtype=np.float64)
+            self._out[nstep] = out
+        self.batch.rollout(nstep, control=control, record=RECORD, out=out)
+        self.step_count += nstep
+        return out
+
+    def warnings(self) -> np.ndarray:
+        """MuJoCo warning counts per simulation (mjData.warning[:].number summed)."""
+        return np.asarray(self.batch.warning)[:, :, 0].sum(axis=1)
+
+    # --- events ----------------------------------------------------------------------
+
+    def payload_drop(self, ids: Sequence[int] | None = None) -> None:
+        """Release the payload: the weld deactivates and the payload falls."""
+        eq = self.batch.bind("eq_active")
+        eq[slice(None) if ids is None else np.asarray(ids), self.weld] = 0.0
+
+    def payload_pickup(self, ids: Sequence[int] | None = None) -> None:
+        """Grip the payload where it is: the weld activates with the current relative pose
+        of payload and forearm, so nothing jumps (the gripper closes on the part)."""
+        sel = np.arange(self.nsim) if ids is None else np.asarray(ids)
+        eq_data = self.batch.expand("eq_data")
+        fore = self.model.body("forearm").id
+        for i in sel:
+            d = self.batch.get_data(int(i))
+            mujoco.mj_kinematics(self.batch.get_model(int(i)), d)
+            rot = d.xmat[fore].reshape(3, 3)
+            rel = rot.T @ (d.xpos[self.payload] - d.xpos[fore])
+            q = np.empty(4)
+            qinv = np.empty(4)
+            mujoco.mju_negQuat(qinv, d.xquat[fore])
+            mujoco.mju_mulQuat(q, qinv, d.xquat[self.payload])
+            # weld eq_data: anchor (3), relpose pos (3) and quat (4), torquescale
+            eq_data[i, self.weld, 3:6] = rel
+            eq_data[i, self.weld, 6:10] = q
+        self.batch.bind("eq_active")[sel, self.weld] = 1.0
