@@ -53,8 +53,9 @@ class SampledProportional(FixedP):
             False, "use sgn eps as printed in (23) instead of sgn(eps) sgn(d)", kind="bool"
         ),
         "deadband_lsb": Param(
-            0.0,
-            "no adaptation while |eps| <= deadband (encoder LSBs); 0 is the paper's law",
+            0.5,
+            "no adaptation while |eps| < deadband (encoder LSBs); 0.5 computes eps in whole "
+            "encoder counts, as a microprocessor implementation of (23) does (sgn 0 = 0)",
             positive=False,
         ),
         "kp_min_ratio": Param(0.2, "lower bound of K_p as a fraction of the initial K_p"),
@@ -69,10 +70,11 @@ class SampledProportional(FixedP):
 
     def _adapt(self, eps: np.ndarray) -> None:
         # eq. (23), with the sign choice documented above
-        s = sgn(eps)
-        s = np.where(np.abs(eps) <= self.per_channel("deadband_lsb") * self.lsb, 0.0, s)
+        band = self.per_channel("deadband_lsb") * self.lsb
+        s = np.where(np.abs(eps) < band, 0.0, sgn(eps))
         if not self.values["literal_sign"]:
-            s = s * sgn(self.last_d)
+            # a displacement below one count carries no information on K_p (gradient ~ d)
+            s = s * np.where(np.abs(self.last_d) < band, 0.0, sgn(self.last_d))
         kp = self.kp + self.per_channel("gamma") * self.kp * s
         lo = self.kp0 * self.per_channel("kp_min_ratio")
         hi = self.kp0 * self.per_channel("kp_max_ratio")

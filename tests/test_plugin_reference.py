@@ -287,8 +287,12 @@ def errors(act, force, ref):
 
 
 def test_reference_is_sound(commands, reference):
-    """The reference never reaches the clamps, really moves, and its own ODE solution checks
-    out against a tighter re-solve of a few segments (so its error is far below 1%)."""
+    """The reference never reaches the clamps and excites the whole valve, and its ODE
+    solution agrees with a 100x tighter BDF re-solve of the first 250 ms to 10 Pa (its error is
+    negligible against the 140 kPa tolerance; over the full second it is < 0.5 Pa)."""
+    tight = reference_solution(commands, nstep=250, method="BDF", rtol=1e-11, atol_pa=1e-3)
+    assert np.max(np.abs(tight[:, 1:] - reference[:251, 1:])) < 10.0
+    assert np.max(np.abs(tight[:, 0] - reference[:251, 0])) < 1e-8
     p = reference[:, 1:]
     assert p.min() > CFG["tank_pressure"] + 1e3, p.min()
     assert p.max() < CFG["relief_pressure"] - 1e5, p.max()
@@ -311,6 +315,23 @@ def test_plugin_matches_reference(commands, reference):
     assert err["p_A"] <= 0.01, err
     assert err["p_B"] <= 0.01, err
     assert err["force"] <= F_TOL_REL, err
+
+
+@pytest.mark.parametrize("variant", ["no_motion", "no_leakage", "piston_at_mid_stroke"])
+def test_comparison_detects_missing_terms(commands, variant):
+    """Control: a reference without the piston flow, without the leakage, or with the chamber
+    volumes of another piston position disagrees with the plugin beyond 1%, so the small
+    prescribed motion and the leakage are really exercised by the test above."""
+    if variant == "no_motion":
+        valve = ContinuousValve(CFG, v=lambda t: 0.0)
+    elif variant == "no_leakage":
+        valve = ContinuousValve({**CFG, "leakage": 0.0})
+    else:
+        valve = ContinuousValve(CFG, y=lambda t: y_of(t) - Y0)
+    wrong = reference_solution(commands, valve)
+    act, force, _ = run_plugin(compile_rig(), commands)
+    err = errors(act, force, wrong)
+    assert max(err["p_A"], err["p_B"], err["force"]) > 0.01, err
 
 
 def test_substeps_convergence(commands, reference):
