@@ -9,6 +9,8 @@ from .base import Controller, Param, hold
 
 
 class ClassicalP(Controller):
+    """Fixed-gain P on the sampled error, held over the interval (industrial baseline)."""
+
     name = "classical_p"
     preview = 0
     params = {

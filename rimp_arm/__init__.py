@@ -12,7 +12,17 @@ from rimp_arm.model import (
     valve_params,
 )
 
+
+
+def run(scenario: str, **overrides):
+    """Run a scenario (bundled name or TOML path); see rimp_arm.runner.run."""
+    from rimp_arm.runner import run as _run
+
+    return _run(scenario, **overrides)
+
+
 __all__ = [
+    "run",
     "JOINTS",
     "PluginVersionError",
     "hold_pressures",

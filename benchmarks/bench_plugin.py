@@ -1,0 +1,165 @@
+"""Cost of the servo-valve plugin: microseconds per physics step of the full arm.
+
+Compares `rimp_arm.load_model()` (three `rimp.servo_valve` plugin actuators) with the same
+scene (same bodies, payload weld, joint/slider-crank transmissions, gears, timestep and
+integrator) in which each plugin actuator is replaced by MuJoCo's built-in `velocity`
+actuator. Both start from the `home` keyframe and get the same command sequence
+(valve current u in [-1, 1]; the velocity actuators get u times a nominal actuator speed).
+
+Two timings per model, best of REPEATS runs of NSTEP steps each, in this one process:
+  * python loop: `mujoco.mj_step` called from Python with ctrl written each step;
+  * rollout: the same steps inside `mujoco.rollout` (C loop; no Python overhead).
+
+Run:  .venv/bin/python benchmarks/bench_plugin.py [--steps N] [--repeats R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import shlex
+import sys
+import time
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+import rimp_arm
+from rimp_arm.model import HOME_QPOS, JOINTS, PLUGIN_NAME, compose
+
+#: nominal actuator speed per unit valve current, for the velocity-actuator variant:
+#: about K sqrt(p_s / 2) / A_A (actuator-length units: rad/s of the waist motor, m/s of the
+#: cylinders); velocity gains kv (N s/m or N m s/rad at the actuator) for ~ms time constants
+VELOCITY_SPEED = {"waist": 120.0, "shoulder": 0.19, "elbow": 0.3}
+VELOCITY_KV = {"waist": 5.0, "shoulder": 2e5, "elbow": 1e5}
+# transmission attributes copied from each plugin actuator
+_TRANSMISSION = ("joint", "cranksite", "slidersite", "cranklength", "gear", "armature")
+
+
+def velocity_model(hydraulic: mujoco.MjModel) -> mujoco.MjModel:
+    """The arm with MuJoCo `velocity` actuators instead of the plugin, home keyframe copied."""
+    root = compose()
+    for act in list(root.actuator.all_children()):
+        if getattr(act, "plugin", None) != PLUGIN_NAME:
+            continue
+        attrs = {k: getattr(act, k) for k in _TRANSMISSION if getattr(act, k, None) is not None}
+        name = act.name
+        act.remove()
+        speed = VELOCITY_SPEED[name]
+        root.actuator.add(
+            "velocity",
+            name=name,
+            kv=VELOCITY_KV[name],
+            ctrlrange=(-speed, speed),
+            ctrllimited=True,
+            **attrs,
+        )
+    for ext in list(root.extension.all_children()):
+        if getattr(ext, "plugin", None) == PLUGIN_NAME:
+            ext.remove()
+    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
+    assert model.nplugin == 0 and model.na == 0
+    assert model.nu == hydraulic.nu and model.nq == hydraulic.nq and model.nv == hydraulic.nv
+    assert model.opt.timestep == hydraulic.opt.timestep
+    assert model.opt.integrator == hydraulic.opt.integrator
+    np.testing.assert_array_equal(model.actuator_trntype, hydraulic.actuator_trntype)
+    np.testing.assert_array_equal(model.actuator_trnid, hydraulic.actuator_trnid)
+    np.testing.assert_array_equal(model.actuator_gear, hydraulic.actuator_gear)
+    np.testing.assert_array_equal(model.actuator_cranklength, hydraulic.actuator_cranklength)
+    home_h, home_v = hydraulic.key("home").id, model.key("home").id
+    model.key_qpos[home_v] = hydraulic.key_qpos[home_h]
+    model.key_qvel[home_v] = 0.0
+    model.key_ctrl[home_v] = 0.0
+    return model
+
+
+def valve_commands(nstep: int, seed: int = 1) -> np.ndarray:
+    """(nstep, 3) valve currents: zero-mean sinusoids (so the arm swings about `home` without
+    reaching its joint limits) plus random levels held 20-50 ms."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(nstep) * 1e-3
+    u = np.empty((nstep, 3))
+    for j in range(3):
+        holds = rng.integers(20, 51, size=nstep // 20 + 1)
+        noise = np.repeat(rng.uniform(-0.05, 0.05, holds.size), holds)[:nstep]
+        u[:, j] = 0.25 * np.sin(2 * np.pi * (0.5 + 0.2 * j) * t + rng.uniform(0, 2 * np.pi))
+        u[:, j] += noise
+    return np.clip(u, -1.0, 1.0)
+
+
+def time_python_loop(model, ctrl, repeats) -> tuple[float, mujoco.MjData]:
+    data = mujoco.MjData(model)
+    key = model.key("home").id
+    step = mujoco.mj_step
+    best = np.inf
+    for _ in range(repeats):
+        mujoco.mj_resetDataKeyframe(model, data, key)
+        c = data.ctrl
+        t0 = time.perf_counter()
+        for u in ctrl:
+            c[:] = u
+            step(model, data)
+        best = min(best, time.perf_counter() - t0)
+    return best / len(ctrl), data
+
+
+def time_rollout(model, ctrl, repeats) -> float:
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    nstep = len(ctrl)
+    out_state = np.empty((1, nstep, state.size))
+    best = np.inf
+    with rollout.Rollout(nthread=0) as r:
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            r.rollout(model, data, state[None], ctrl[None], nstep=nstep, state=out_state)
+            best = min(best, time.perf_counter() - t0)
+    return best / nstep
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+
+    hydraulic = rimp_arm.load_model()
+    velocity = velocity_model(hydraulic)
+    u = valve_commands(args.steps)
+    speed = np.array([VELOCITY_SPEED[n] for n in JOINTS])
+    runs = {"plugin (rimp.servo_valve)": (hydraulic, u), "velocity (built-in)": (velocity, u * speed)}
+
+    rows = []
+    for label, (model, ctrl) in runs.items():
+        ctrl = np.ascontiguousarray(ctrl)
+        us_loop, data = time_python_loop(model, ctrl, args.repeats)
+        us_roll = time_rollout(model, ctrl, args.repeats)
+        arm_q = np.array([data.joint(j).qpos[0] for j in JOINTS])
+        assert np.all(np.isfinite(data.qpos)), label
+        rows.append((label, 1e6 * us_loop, 1e6 * us_roll, arm_q))
+
+    cmd = " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv])
+    print(f"command: {cmd}")
+    print(
+        f"MuJoCo {mujoco.__version__}, Python {platform.python_version()}, "
+        f"{platform.machine()}; {args.steps} steps x best of {args.repeats}, "
+        f"timestep {hydraulic.opt.timestep} s, integrator "
+        f"{mujoco.mjtIntegrator(hydraulic.opt.integrator).name}, start: keyframe home "
+        f"{HOME_QPOS}"
+    )
+    base_loop, base_roll = rows[1][1], rows[1][2]
+    print(f"{'model':<28}{'us/step loop':>14}{'ratio':>8}{'us/step rollout':>17}{'ratio':>8}"
+          f"   final arm qpos (rad)")
+    for label, loop, roll, q in rows:
+        print(
+            f"{label:<28}{loop:>14.2f}{loop / base_loop:>8.2f}{roll:>17.2f}"
+            f"{roll / base_roll:>8.2f}   {np.array2string(q, precision=3)}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,5 @@
+import sys
+
+from rimp_arm.cli import main
+
+sys.exit(main())
