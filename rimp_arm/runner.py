@@ -8,7 +8,7 @@ import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from rimp_arm.scenario import DELETE, Scenario, ScenarioError, load, resolve
 from rimp_arm.sim import PlantParams, Simulator, steps_per_period
 
 
+@runtime_checkable
 class Sink(Protocol):
     """Receives the run as it happens (loggers implement this; the engine never imports
     them). Arrays passed in are reused by the engine: copy what you keep."""
