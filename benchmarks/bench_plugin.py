@@ -6,7 +6,8 @@ integrator) in which each plugin actuator is replaced by MuJoCo's built-in `velo
 actuator. Both start from the `home` keyframe and get the same command sequence
 (valve current u in [-1, 1]; the velocity actuators get u times a nominal actuator speed).
 
-Two timings per model, best of REPEATS runs of NSTEP steps each, in this one process:
+Two timings per model, best of REPEATS runs of NSTEP steps each (repetitions interleaved
+between the models), in this one process:
   * python loop: `mujoco.mj_step` called from Python with ctrl written each step;
   * rollout: the same steps inside `mujoco.rollout` (C loop; no Python overhead).
 
@@ -32,7 +33,7 @@ from rimp_arm.model import HOME_QPOS, JOINTS, PLUGIN_NAME, compose
 #: about K sqrt(p_s / 2) / A_A (actuator-length units: rad/s of the waist motor, m/s of the
 #: cylinders); velocity gains kv (N s/m or N m s/rad at the actuator) for ~ms time constants
 VELOCITY_SPEED = {"waist": 120.0, "shoulder": 0.19, "elbow": 0.3}
-VELOCITY_KV = {"waist": 5.0, "shoulder": 2e5, "elbow": 1e5}
+VELOCITY_KV = {"waist": 500.0, "shoulder": 2e7, "elbow": 1e7}
 # transmission attributes copied from each plugin actuator
 _TRANSMISSION = ("joint", "cranksite", "slidersite", "cranklength", "gear", "armature")
 
@@ -88,37 +89,37 @@ def valve_commands(nstep: int, seed: int = 1) -> np.ndarray:
     return np.clip(u, -1.0, 1.0)
 
 
-def time_python_loop(model, ctrl, repeats) -> tuple[float, mujoco.MjData]:
-    data = mujoco.MjData(model)
-    key = model.key("home").id
-    step = mujoco.mj_step
-    best = np.inf
-    for _ in range(repeats):
-        mujoco.mj_resetDataKeyframe(model, data, key)
-        c = data.ctrl
-        t0 = time.perf_counter()
-        for u in ctrl:
-            c[:] = u
-            step(model, data)
-        best = min(best, time.perf_counter() - t0)
-    return best / len(ctrl), data
-
-
-def time_rollout(model, ctrl, repeats) -> float:
-    data = mujoco.MjData(model)
+def python_loop(model, data, ctrl) -> float:
+    """Seconds for len(ctrl) mj_step calls from `home`, ctrl written from Python each step."""
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state, spec)
-    nstep = len(ctrl)
-    out_state = np.empty((1, nstep, state.size))
-    best = np.inf
-    with rollout.Rollout(nthread=0) as r:
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            r.rollout(model, data, state[None], ctrl[None], nstep=nstep, state=out_state)
-            best = min(best, time.perf_counter() - t0)
-    return best / nstep
+    c = data.ctrl
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for u in ctrl:
+        c[:] = u
+        step(model, data)
+    return time.perf_counter() - t0
+
+
+class RolloutRun:
+    """The same steps inside mujoco.rollout (C loop, full-physics state recorded per step)."""
+
+    def __init__(self, model, ctrl):
+        self.model, self.ctrl = model, ctrl[None]
+        self.data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, self.data, model.key("home").id)
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.state0 = np.empty(mujoco.mj_stateSize(model, spec))
+        mujoco.mj_getState(model, self.data, self.state0, spec)
+        self.state0 = self.state0[None]
+        self.out = np.empty((1, len(ctrl), self.state0.size))
+
+    def __call__(self, runner) -> float:
+        t0 = time.perf_counter()
+        runner.rollout(
+            self.model, self.data, self.state0, self.ctrl, nstep=self.ctrl.shape[1], state=self.out
+        )
+        return time.perf_counter() - t0
 
 
 def main(argv=None) -> None:
@@ -131,16 +132,29 @@ def main(argv=None) -> None:
     velocity = velocity_model(hydraulic)
     u = valve_commands(args.steps)
     speed = np.array([VELOCITY_SPEED[n] for n in JOINTS])
-    runs = {"plugin (rimp.servo_valve)": (hydraulic, u), "velocity (built-in)": (velocity, u * speed)}
+    runs = {
+        "plugin (rimp.servo_valve)": (hydraulic, np.ascontiguousarray(u)),
+        "velocity (built-in)": (velocity, np.ascontiguousarray(u * speed)),
+    }
 
+    # repetitions interleaved between the models, so that load changes on the machine hit both
+    best_loop = {label: np.inf for label in runs}
+    best_roll = {label: np.inf for label in runs}
+    datas = {label: mujoco.MjData(model) for label, (model, _) in runs.items()}
+    rolls = {label: RolloutRun(model, ctrl) for label, (model, ctrl) in runs.items()}
+    with rollout.Rollout(nthread=0) as runner:
+        for _ in range(args.repeats):
+            for label, (model, ctrl) in runs.items():
+                best_loop[label] = min(best_loop[label], python_loop(model, datas[label], ctrl))
+                best_roll[label] = min(best_roll[label], rolls[label](runner))
     rows = []
-    for label, (model, ctrl) in runs.items():
-        ctrl = np.ascontiguousarray(ctrl)
-        us_loop, data = time_python_loop(model, ctrl, args.repeats)
-        us_roll = time_rollout(model, ctrl, args.repeats)
-        arm_q = np.array([data.joint(j).qpos[0] for j in JOINTS])
+    for label in runs:
+        data = datas[label]
         assert np.all(np.isfinite(data.qpos)), label
-        rows.append((label, 1e6 * us_loop, 1e6 * us_roll, arm_q))
+        arm_q = np.array([data.joint(j).qpos[0] for j in JOINTS])
+        rows.append(
+            (label, 1e6 * best_loop[label] / args.steps, 1e6 * best_roll[label] / args.steps, arm_q)
+        )
 
     cmd = " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv])
     print(f"command: {cmd}")
@@ -152,8 +166,10 @@ def main(argv=None) -> None:
         f"{HOME_QPOS}"
     )
     base_loop, base_roll = rows[1][1], rows[1][2]
-    print(f"{'model':<28}{'us/step loop':>14}{'ratio':>8}{'us/step rollout':>17}{'ratio':>8}"
-          f"   final arm qpos (rad)")
+    print(
+        f"{'model':<28}{'us/step loop':>14}{'ratio':>8}{'us/step rollout':>17}{'ratio':>8}"
+        f"   final arm qpos (rad)"
+    )
     for label, loop, roll, q in rows:
         print(
             f"{label:<28}{loop:>14.2f}{loop / base_loop:>8.2f}{roll:>17.2f}"

@@ -18,7 +18,7 @@
         <geom contype="0" conaffinity="0" group="2" density="0" material="paint"/>
       </default>
       <default class="collision">
-        <!-- collides with the floor only (contype 1 & floor conaffinity), not with itself -->
+        <!-- collides with the floor and the payload (conaffinity 1), never with the arm itself -->
         <geom contype="1" conaffinity="0" group="3" density="0"/>
       </default>
       <default class="link_mass">
@@ -44,7 +44,7 @@
         <geom name="turret_visual" class="visual" type="box" size="0.25 0.2 0.25" pos="0.05 0 0.2"/>
         <geom name="shoulder_bracket_visual" class="visual" type="box" size="0.06 0.12 0.3" pos="0.38 0 0.0" material="dark"/>
         <geom name="turret_collision" class="collision" type="box" size="0.25 0.2 0.25" pos="0.05 0 0.2"/>
-        <!-- shoulder cylinder trunnion; the slider moves along this site's z axis (up) -->
+        <!-- shoulder cylinder guide (slider-crank); the slider moves along this site's z axis (up) -->
         <site name="shoulder_slider" pos="0.40 0 -0.25"/>
         <body name="upper_arm" pos="0.15 0 0.45">
           <joint name="shoulder" axis="0 -1 0" range="-0.7 1.0" damping="400"/>

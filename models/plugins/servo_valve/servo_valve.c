@@ -2,7 +2,7 @@
 // cylinder (or a rotary actuator), as a MuJoCo engine actuator plugin.
 //
 // Structure follows MuJoCo's first-party `mujoco.pid` actuator plugin: config
-// read from the model at init, nstate, actuator_actdim, act_dot, compute,
+// read from the model at init, nstate, act_dot, compute,
 // advance (the act dimension, 3, is declared by actdim in the MJCF). Physics and config keys: README.md next to this file.
 //
 // States in mjData.act (actdim 3): spool position x_v (normalised, -1..1),
@@ -174,6 +174,12 @@ static int config_from_model(const mjModel* m, int instance, rimp_config* c) {
     return -1;
   }
 
+  if (m->actuator_actlimited[c->actuator]) {
+    // advance() recovers the start-of-step state as act - h act_dot; a clamp would break it
+    mju_warning("rimp.servo_valve: actuator '%s': actlimited must be false (the plugin keeps "
+                "its own states in range)", name);
+    return -1;
+  }
   if (m->actuator_actnum[c->actuator] != RIMP_NACT || m->actuator_dyntype[c->actuator] != mjDYN_NONE) {
     mju_warning("rimp.servo_valve: actuator '%s': needs actdim=\"3\" (spool, p_A, p_B) and "
                 "dyntype=\"none\", has actdim %d", name, m->actuator_actnum[c->actuator]);
@@ -181,7 +187,8 @@ static int config_from_model(const mjModel* m, int instance, rimp_config* c) {
   }
   REQUIRE(have[7] == 1, "area_a", "given (m^2 for a cylinder, m^3/rad for a motor)");
   if (c->motor) {
-    REQUIRE(!have[9] && !have[10], "stroke", "absent for actuator_type 'motor' (constant volumes)");
+    REQUIRE(!have[9], "stroke", "absent for actuator_type 'motor' (constant volumes)");
+    REQUIRE(!have[10], "length_min", "absent for actuator_type 'motor' (constant volumes)");
     c->stroke = 1.0;  // unused
     c->length_min = 0.0;
   } else {

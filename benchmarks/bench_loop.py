@@ -1,0 +1,76 @@
+"""Engine overhead: a 20 s scenario through the runner against one raw `Batch.rollout` of
+the same model over the same steps with the same controls, in one process.
+
+    python benchmarks/bench_loop.py [SCENARIO]
+
+The raw rollout replays the valve currents the runner applied (recorded by a sink) and
+records the same fields, so the difference is the loop's own cost: controller, reference,
+metrics and one rollout call per 50 ms interval.
+"""
+
+import sys
+import time
+
+import numpy as np
+from mujoco.batch import Batch
+
+from rimp_arm.runner import load_for_run, run_scenario
+from rimp_arm.sim import RECORD
+
+
+class ControlRecorder:
+    def __init__(self):
+        self.chunks = []
+
+    def start(self, run):
+        self.model = run.model
+        self.sim = run.sim
+        self.t_start = time.perf_counter()
+
+    def physics(self, step0, records, control):
+        self.chunks.append(control.copy())
+
+    def sample(self, *args):
+        pass
+
+    def event(self, *args):
+        pass
+
+    def close(self):
+        self.t_end = time.perf_counter()
+
+
+def main() -> None:
+    name = sys.argv[1] if len(sys.argv) > 1 else "painting_line"
+    scn = load_for_run(name, {"scenario.duration": 20.0, "reference.legs": 5}, None)
+    rec = ControlRecorder()
+    run_scenario(scn, sinks=[rec])  # warm-up, and the controls to replay
+    control = np.concatenate(rec.chunks, axis=1)
+    nstep = control.shape[1]
+
+    loop, inner, raw = [], [], []
+    for _ in range(3):
+        timer = ControlRecorder()
+        t0 = time.perf_counter()
+        run_scenario(load_for_run(name, {"scenario.duration": 20.0, "reference.legs": 5},
+                                  None), sinks=[timer])
+        loop.append(time.perf_counter() - t0)
+        inner.append(timer.t_end - timer.t_start)
+        batch = Batch(rec.model, 1, nthread=1)
+        batch.reset(keyframe=rec.model.key("home").id)
+        t0 = time.perf_counter()
+        batch.rollout(nstep, control=control, record=RECORD)
+        raw.append(time.perf_counter() - t0)
+    lo, li, ra = min(loop), min(inner), min(raw)
+    print(f"command: python benchmarks/bench_loop.py {name}")
+    print(f"{nstep} physics steps ({nstep / 1000:.1f} s simulated), best of 3")
+    print(f"  rimp-arm loop (20 s scenario)   {lo * 1e3:8.1f} ms  {lo / nstep * 1e6:6.2f} us/step")
+    print(f"  of which the interval loop       {li * 1e3:8.1f} ms  {li / nstep * 1e6:6.2f} us/step"
+          "  (the rest: model compile, IK, metrics)")
+    print(f"  raw Batch.rollout, same controls {ra * 1e3:8.1f} ms  {ra / nstep * 1e6:6.2f} us/step")
+    print(f"  overhead ratio, end to end       {lo / ra:8.2f}x   (goal <= 1.4x)")
+    print(f"  overhead ratio, interval loop    {li / ra:8.2f}x")
+
+
+if __name__ == "__main__":
+    main()
