@@ -52,8 +52,10 @@ def main() -> None:
     for _ in range(3):
         timer = ControlRecorder()
         t0 = time.perf_counter()
-        run_scenario(load_for_run(name, {"scenario.duration": 20.0, "reference.legs": 5},
-                                  None), sinks=[timer])
+        run_scenario(
+            load_for_run(name, {"scenario.duration": 20.0, "reference.legs": 5}, None),
+            sinks=[timer],
+        )
         loop.append(time.perf_counter() - t0)
         inner.append(timer.t_end - timer.t_start)
         batch = Batch(rec.model, 1, nthread=1)
@@ -65,8 +67,10 @@ def main() -> None:
     print(f"command: python benchmarks/bench_loop.py {name}")
     print(f"{nstep} physics steps ({nstep / 1000:.1f} s simulated), best of 3")
     print(f"  rimp-arm loop (20 s scenario)   {lo * 1e3:8.1f} ms  {lo / nstep * 1e6:6.2f} us/step")
-    print(f"  of which the interval loop       {li * 1e3:8.1f} ms  {li / nstep * 1e6:6.2f} us/step"
-          "  (the rest: model compile, IK, metrics)")
+    print(
+        f"  of which the interval loop       {li * 1e3:8.1f} ms  {li / nstep * 1e6:6.2f} us/step"
+        "  (the rest: model compile, IK, metrics)"
+    )
     print(f"  raw Batch.rollout, same controls {ra * 1e3:8.1f} ms  {ra / nstep * 1e6:6.2f} us/step")
     print(f"  overhead ratio, end to end       {lo / ra:8.2f}x   (goal <= 1.4x)")
     print(f"  overhead ratio, interval loop    {li / ra:8.2f}x")

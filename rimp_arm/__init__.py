@@ -13,7 +13,6 @@ from rimp_arm.model import (
 )
 
 
-
 def run(scenario: str, **overrides):
     """Run a scenario (bundled name or TOML path); see rimp_arm.runner.run."""
     from rimp_arm.runner import run as _run

@@ -106,8 +106,13 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a scenario (bundled name or TOML path)")
     r.add_argument("scenario")
     r.add_argument("--controller", help="replace [controller].name")
-    r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a scenario key (repeatable); VALUE is TOML")
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a scenario key (repeatable); VALUE is TOML",
+    )
     r.add_argument("--metrics", metavar="PATH", help="write the metrics as JSON")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
     r.set_defaults(func=cmd_run)

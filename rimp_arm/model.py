@@ -177,7 +177,9 @@ def valve_params(model: mujoco.MjModel) -> list[ValveParams]:
         def cfg(key: str, default: str | None = None, inst: int = inst) -> str:
             adr = model.plugin_attradr[inst]
             end = (
-                model.plugin_attradr[inst + 1] if inst + 1 < model.nplugin else len(model.plugin_attr)
+                model.plugin_attradr[inst + 1]
+                if inst + 1 < model.nplugin
+                else len(model.plugin_attr)
             )
             raw = bytes(model.plugin_attr[adr:end]).split(b"\0")
             # attributes are stored in the plugin's declaration order, NUL-separated

@@ -33,9 +33,10 @@ class ArmGeometry:
         shoulder = model.body("upper_arm").pos
         elbow = model.body("forearm").pos
         tool = model.site("tool").pos
-        if abs(shoulder[1]) > 1e-12 or abs(elbow[1]) + abs(elbow[2]) + abs(tool[1]) + abs(
-            tool[2]
-        ) > 1e-12:
+        if (
+            abs(shoulder[1]) > 1e-12
+            or abs(elbow[1]) + abs(elbow[2]) + abs(tool[1]) + abs(tool[2]) > 1e-12
+        ):
             raise ValueError("ArmGeometry expects a planar shoulder-elbow chain along x")
         rng = np.array([model.joint(j).range for j in JOINTS])
         return cls(
@@ -93,15 +94,22 @@ class Reference:
     """A joint-space reference r(t) (rad), sampled on demand; holds its last value after
     the end of the path. `tool(t)` gives the tool-point reference (m)."""
 
-    def __init__(self, t_knots: np.ndarray, q_knots: np.ndarray, geometry: ArmGeometry,
-                 tool_knots: np.ndarray | None = None, kind: str = "joint_spline") -> None:
+    def __init__(
+        self,
+        t_knots: np.ndarray,
+        q_knots: np.ndarray,
+        geometry: ArmGeometry,
+        tool_knots: np.ndarray | None = None,
+        kind: str = "joint_spline",
+    ) -> None:
         self.kind = kind
         self.geometry = geometry
         self.t_end = float(t_knots[-1])
         self._q = CubicSpline(t_knots, q_knots, axis=0, bc_type="clamped")
         self._tool = (
-            None if tool_knots is None else CubicSpline(t_knots, tool_knots, axis=0,
-                                                        bc_type="clamped")
+            None
+            if tool_knots is None
+            else CubicSpline(t_knots, tool_knots, axis=0, bc_type="clamped")
         )
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
@@ -136,8 +144,9 @@ def joint_spline(times, waypoints, geometry: ArmGeometry) -> Reference:
     return Reference(t, q, geometry)
 
 
-def _cartesian(points_fn, duration: float, geometry: ArmGeometry, kind: str,
-               progress: bool = True) -> Reference:
+def _cartesian(
+    points_fn, duration: float, geometry: ArmGeometry, kind: str, progress: bool = True
+) -> Reference:
     # knots every 5 ms: the spline through IK samples is accurate far below one LSB
     n = max(int(np.ceil(duration / 0.005)), 2) + 1
     t = np.linspace(0.0, duration, n)
@@ -168,8 +177,9 @@ def cartesian_line(start, end, speed: float, geometry: ArmGeometry, legs: int = 
     return _cartesian(pts, leg * legs, geometry, "cartesian_line", progress=False)
 
 
-def cartesian_circle(center, radius: float, normal, speed: float, geometry: ArmGeometry,
-                     turns: float = 1.0) -> Reference:
+def cartesian_circle(
+    center, radius: float, normal, speed: float, geometry: ArmGeometry, turns: float = 1.0
+) -> Reference:
     """Tool-point circle (m) about center in the plane of `normal`, peak speed ~ speed (m/s).
     Starts at the point of the circle nearest the arm's base direction."""
     c = np.asarray(center, float)

@@ -16,7 +16,7 @@ from rimp_arm import reference as refmod
 from rimp_arm.controllers import REGISTRY, Controller
 from rimp_arm.model import JOINTS, load_model
 from rimp_arm.scenario import DELETE, Scenario, ScenarioError, load, resolve
-from rimp_arm.sim import PlantParams, Simulator, steps_per_period
+from rimp_arm.sim import Simulator, steps_per_period
 
 
 @runtime_checkable
@@ -26,11 +26,19 @@ class Sink(Protocol):
 
     def start(self, run: RunContext) -> None: ...
 
-    def physics(self, step0: int, records: Mapping[str, np.ndarray],
-                control: np.ndarray) -> None: ...
+    def physics(
+        self, step0: int, records: Mapping[str, np.ndarray], control: np.ndarray
+    ) -> None: ...
 
-    def sample(self, k: int, t: float, ref: np.ndarray, psi: np.ndarray,
-               internals: Mapping[str, np.ndarray], profile: np.ndarray) -> None: ...
+    def sample(
+        self,
+        k: int,
+        t: float,
+        ref: np.ndarray,
+        psi: np.ndarray,
+        internals: Mapping[str, np.ndarray],
+        profile: np.ndarray,
+    ) -> None: ...
 
     def event(self, step: int, event: Mapping[str, Any]) -> None: ...
 
@@ -77,8 +85,9 @@ def build_reference(scn: Scenario, geometry: refmod.ArmGeometry) -> refmod.Refer
             return refmod.joint_spline(r["times"], r["waypoints"], geometry)
         if r["type"] == "cartesian_line":
             return refmod.cartesian_line(r["start"], r["end"], r["speed"], geometry, r["legs"])
-        return refmod.cartesian_circle(r["center"], r["radius"], r["normal"], r["speed"],
-                                       geometry, r["turns"])
+        return refmod.cartesian_circle(
+            r["center"], r["radius"], r["normal"], r["speed"], geometry, r["turns"]
+        )
     except (refmod.UnreachableError, ValueError) as exc:
         raise ScenarioError(f"{scn.path}: [reference]: {exc}") from None
 
@@ -112,8 +121,11 @@ def run_scenario(
     """Run a validated scenario; returns metrics and sampling-instant arrays."""
     wall0 = time.perf_counter()
     plant = scn["plant"]
-    model = load_model(scn["scenario"]["model"], supply_pressure=plant["supply_pressure"],
-                       payload_mass=plant["payload_mass"])
+    model = load_model(
+        scn["scenario"]["model"],
+        supply_pressure=plant["supply_pressure"],
+        payload_mass=plant["payload_mass"],
+    )
     nsim = scn["scenario"]["nsim"]
     sim = Simulator(model, nsim=nsim, nthread=nthread)
     geometry = refmod.ArmGeometry.from_model(model)
@@ -235,9 +247,11 @@ def run_scenario(
             "within_1lsb": float((ea <= 1.0).mean()) if e.size else float("nan"),
             "rms_error_rad": float(np.sqrt((e**2).mean()) * lsb) if e.size else float("nan"),
             "within_1lsb_after_settle": float((ea[:, after] <= 1.0).mean())
-            if after.any() else float("nan"),
+            if after.any()
+            else float("nan"),
             "max_abs_error_lsb_after_settle": float(ea[:, after].max())
-            if after.any() else float("nan"),
+            if after.any()
+            else float("nan"),
             "rms_error_continuous_lsb": float(np.sqrt(cont_sq[:, j].sum() / max(nphys * nsim, 1))),
             "rms_current": float(np.sqrt(effort_sq[:, j].sum() / max(nphys * nsim, 1))),
             "saturation_fraction": float(saturated[:, j].sum() / max(nphys * nsim, 1)),
@@ -246,10 +260,15 @@ def run_scenario(
     for ev in scn["events"]:
         before = (t_s > ev["t"] - window) & (t_s <= ev["t"])
         aft = (t_s > ev["t"]) & (t_s <= ev["t"] + window)
-        m["events"].append({
-            "t": ev["t"], "type": ev["type"], "scale": ev["scale"],
-            "before": _window_stats(err[:, before]), "after": _window_stats(err[:, aft]),
-        })
+        m["events"].append(
+            {
+                "t": ev["t"],
+                "type": ev["type"],
+                "scale": ev["scale"],
+                "before": _window_stats(err[:, before]),
+                "after": _window_stats(err[:, aft]),
+            }
+        )
     return RunResult(m, t_s, ref_s, psi_s, err, internals)
 
 
@@ -264,8 +283,9 @@ def _apply_event(sim: Simulator, ev: Mapping[str, Any]) -> None:
         raise ValueError(f"unknown event type {ev['type']!r}")
 
 
-def run(scenario: str, *, controller: str | None = None, sinks: Sequence[Sink] = (),
-        **overrides: Any) -> RunResult:
+def run(
+    scenario: str, *, controller: str | None = None, sinks: Sequence[Sink] = (), **overrides: Any
+) -> RunResult:
     """Python API: run a bundled scenario (name) or file, with overrides given as
     section__key=value (e.g. controller__gamma=0.1) or {"section.key": value} via
     `overrides`. Returns metrics and recorded arrays."""
@@ -279,16 +299,19 @@ def run(scenario: str, *, controller: str | None = None, sinks: Sequence[Sink] =
     return run_scenario(scn, sinks)
 
 
-def load_for_run(scenario: str, overrides: Mapping[str, Any], controller: str | None,
-                 note: Callable[[str], None] | None = None) -> Scenario:
+def load_for_run(
+    scenario: str,
+    overrides: Mapping[str, Any],
+    controller: str | None,
+    note: Callable[[str], None] | None = None,
+) -> Scenario:
     """Load with overrides; `controller` replaces [controller].name and drops the
     parameters the new law does not have (reported through note)."""
     overrides = dict(overrides)
     if controller is not None:
         if controller not in REGISTRY:
             raise ScenarioError(
-                f"--controller {controller}: unknown controller; allowed: "
-                + ", ".join(REGISTRY)
+                f"--controller {controller}: unknown controller; allowed: " + ", ".join(REGISTRY)
             )
         path = resolve(scenario)
         try:
@@ -297,8 +320,11 @@ def load_for_run(scenario: str, overrides: Mapping[str, Any], controller: str | 
             raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
         cls = REGISTRY[controller]
         for key in raw.get("controller", {}):
-            if key not in ("name", "period") and key not in cls.params \
-                    and f"controller.{key}" not in overrides:
+            if (
+                key not in ("name", "period")
+                and key not in cls.params
+                and f"controller.{key}" not in overrides
+            ):
                 overrides[f"controller.{key}"] = DELETE
                 if note:
                     note(f"note: ignoring [controller].{key} (not a parameter of {controller})")
@@ -317,7 +343,8 @@ def format_table(m: Mapping[str, Any]) -> str:
     ]
     for name, j in m["joints"].items():
         lines.append(
-            f"{name:9s} {100 * j['within_1lsb']:11.1f}% {100 * j['within_1lsb_after_settle']:11.1f}% "
+            f"{name:9s} {100 * j['within_1lsb']:11.1f}% "
+            f"{100 * j['within_1lsb_after_settle']:11.1f}% "
             f"{j['max_abs_error_lsb']:11.2f} {j['rms_error_lsb']:8.2f} "
             f"{j['rms_error_rad'] * 1e3:8.3f} {j['rms_error_continuous_lsb']:9.2f}"
         )
@@ -329,8 +356,10 @@ def format_table(m: Mapping[str, Any]) -> str:
                 continue
             within = "/".join(f"{100 * x:.0f}%" for x in w["within_1lsb"])
             mx = "/".join(f"{x:.1f}" for x in w["max_abs_error_lsb"])
-            lines.append(f"  event {label} at {ev['t']:g} s, {when:6s}: within 1 LSB {within}, "
-                         f"max |e| {mx} LSB")
+            lines.append(
+                f"  event {label} at {ev['t']:g} s, {when:6s}: within 1 LSB {within}, "
+                f"max |e| {mx} LSB"
+            )
     lines.append(
         f"tool path RMS {m['tool_path_rms_mm']:.2f} mm   sim {m['sim_time_s']:.2f} s in "
         f"{m['wall_time_s']:.2f} s wall (x{m['real_time_factor']:.1f} real time)   "

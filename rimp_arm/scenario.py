@@ -61,9 +61,11 @@ def _vec(n: int):
 
 
 def _points(v: Any) -> bool:
-    return (isinstance(v, list) and len(v) >= 2
-            and all(isinstance(p, list) and len(p) == 3 and all(_num(None)(x) for x in p)
-                    for p in v))
+    return (
+        isinstance(v, list)
+        and len(v) >= 2
+        and all(isinstance(p, list) and len(p) == 3 and all(_num(None)(x) for x in p) for p in v)
+    )
 
 
 def _times(v: Any) -> bool:
@@ -93,14 +95,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "encoder_bits": Key(_int(4, 24), "an integer in 4..24 (bits per revolution)", 12),
     },
     "reference": {
-        "type": Key(_choice(*REFERENCE_TYPES), " | ".join(f'"{t}"' for t in REFERENCE_TYPES),
-                    required=True),
+        "type": Key(
+            _choice(*REFERENCE_TYPES), " | ".join(f'"{t}"' for t in REFERENCE_TYPES), required=True
+        ),
         "case": Key(_choice("A", "B"), '"A" (known in advance) or "B" (given online)', "A"),
         "preview": Key(_int(0, 100), "an integer in 0..100 (samples)", None),
         # joint_spline
         "times": Key(_times, "a list of >= 2 times (s), starting at 0, increasing", None),
-        "waypoints": Key(_points, "a list of [waist, shoulder, elbow] (rad), one per time",
-                         None),
+        "waypoints": Key(_points, "a list of [waist, shoulder, elbow] (rad), one per time", None),
         # cartesian_line
         "start": Key(_vec(3), "[x, y, z] in m", None),
         "end": Key(_vec(3), "[x, y, z] in m", None),
@@ -114,24 +116,24 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "speed": Key(_num(0.0), "a peak tool speed in m/s > 0", None),
     },
     "controller": {
-        "name": Key(lambda v: v in REGISTRY, " | ".join(f'"{n}"' for n in REGISTRY),
-                    required=True),
-        "period": Key(_num(0.0), "a sampling period in s > 0 (a multiple of the timestep)",
-                      None),
+        "name": Key(lambda v: v in REGISTRY, " | ".join(f'"{n}"' for n in REGISTRY), required=True),
+        "period": Key(_num(0.0), "a sampling period in s > 0 (a multiple of the timestep)", None),
     },
     "metrics": {
-        "settle": Key(_num(0.0, strict_lo=False),
-                      "a time in s >= 0 excluded from the 'after transient' figures", 1.0),
-        "window": Key(_num(0.0), "the length in s of the before/after windows of events",
-                      2.0),
+        "settle": Key(
+            _num(0.0, strict_lo=False),
+            "a time in s >= 0 excluded from the 'after transient' figures",
+            1.0,
+        ),
+        "window": Key(_num(0.0), "the length in s of the before/after windows of events", 2.0),
     },
 }
 
 EVENT_KEYS: dict[str, Key] = {
-    "t": Key(_num(0.0, strict_lo=False), "a time in s >= 0, a multiple of the timestep",
-             required=True),
-    "type": Key(_choice(*EVENT_TYPES), " | ".join(f'"{t}"' for t in EVENT_TYPES),
-                required=True),
+    "t": Key(
+        _num(0.0, strict_lo=False), "a time in s >= 0, a multiple of the timestep", required=True
+    ),
+    "type": Key(_choice(*EVENT_TYPES), " | ".join(f'"{t}"' for t in EVENT_TYPES), required=True),
     "scale": Key(_num(0.0), "a factor > 0 of the nominal supply pressure", None),
 }
 
@@ -199,8 +201,9 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any], where: st
             table[key] = value
 
 
-def load(name_or_path: str, overrides: Mapping[str, Any] | None = None,
-         timestep: float = 0.001) -> Scenario:
+def load(
+    name_or_path: str, overrides: Mapping[str, Any] | None = None, timestep: float = 0.001
+) -> Scenario:
     """Load, override (`{"section.key": value}`) and validate a scenario."""
     path = resolve(name_or_path)
     text = path.read_text()
@@ -225,7 +228,8 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
         if section not in allowed_sections:
             raise ScenarioError(
                 f"{where}: [{section}]: unknown table; allowed: "
-                + ", ".join(f"[{s}]" for s in SCHEMA) + ", [[events]]"
+                + ", ".join(f"[{s}]" for s in SCHEMA)
+                + ", [[events]]"
             )
     for section, keys in SCHEMA.items():
         table = raw.get(section, {})
@@ -255,7 +259,7 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
     for key in REQUIRED_REFERENCE_KEYS[ref["type"]]:
         if ref[key] is None:
             raise ScenarioError(
-                f"{where}: [reference].{key}: required for type = \"{ref['type']}\"; must be "
+                f'{where}: [reference].{key}: required for type = "{ref["type"]}"; must be '
                 f"{SCHEMA['reference'][key].allowed}"
             )
     used = set(REQUIRED_REFERENCE_KEYS[ref["type"]]) | {"type", "case", "preview"}
@@ -263,7 +267,7 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
     used |= {"normal", "turns"} if ref["type"] == "cartesian_circle" else set()
     for key in set(raw.get("reference", {})) - used:
         raise ScenarioError(
-            f"{where}: [reference].{key}: not a key of type = \"{ref['type']}\"; allowed: "
+            f'{where}: [reference].{key}: not a key of type = "{ref["type"]}"; allowed: '
             + ", ".join(sorted(used))
         )
     if ref["type"] == "joint_spline":
@@ -295,8 +299,7 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
             )
     elif ref["preview"] is not None:
         raise ScenarioError(
-            f"{where}: [reference].preview: only for case = \"B\" (in case A the whole path "
-            "is known)"
+            f'{where}: [reference].preview: only for case = "B" (in case A the whole path is known)'
         )
 
     events = raw.get("events", [])
@@ -321,7 +324,7 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
         if ev["type"] == "supply_pressure" and "scale" not in ev:
             raise _err(where, f"{label}.scale", EVENT_KEYS["scale"].allowed, got=False)
         if ev["type"] != "supply_pressure" and "scale" in ev:
-            raise ScenarioError(f"{where}: {label}.scale: only for type = \"supply_pressure\"")
+            raise ScenarioError(f'{where}: {label}.scale: only for type = "supply_pressure"')
         if ev["t"] > data["scenario"]["duration"]:
             raise ScenarioError(
                 f"{where}: {label}.t: must be <= [scenario].duration "
@@ -334,8 +337,9 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
     return Scenario(path=where, text=text, data=data)
 
 
-def _check_multiple(where: str, key: str, value: float, timestep: float,
-                    allow_zero: bool = False) -> None:
+def _check_multiple(
+    where: str, key: str, value: float, timestep: float, allow_zero: bool = False
+) -> None:
     n = value / timestep
     if (n < 1 and not (allow_zero and value == 0)) or abs(n - round(n)) > 1e-6:
         raise ScenarioError(

@@ -8,10 +8,10 @@ import sys
 import mujoco
 import numpy as np
 import pytest
+from rimp_arm.controllers import REGISTRY
 
 import rimp_arm
 from rimp_arm import scenario as scenario_mod
-from rimp_arm.controllers import REGISTRY
 from rimp_arm.reference import ArmGeometry, UnreachableError
 from rimp_arm.runner import Sink, load_for_run, quantise, run_scenario
 from rimp_arm.scenario import ScenarioError
@@ -62,8 +62,7 @@ def test_law_23_multiplicative_step_and_sign():
     literal sgn eps with literal_sign; |eps| below half a count leaves K_p unchanged."""
     g = 0.1
     for literal in (False, True):
-        c = REGISTRY["sampled_proportional"](0.05, 3, LSB, kp=1.0, gamma=g,
-                                             literal_sign=literal)
+        c = REGISTRY["sampled_proportional"](0.05, 3, LSB, kp=1.0, gamma=g, literal_sign=literal)
         c.reset(1)
         psi = np.zeros((1, 3))
         # interval 1: commanded displacements +10, -10, +10 LSB
@@ -106,8 +105,7 @@ class _Recorder:
         self.sim = run.sim
 
     def physics(self, step0, records, control):
-        self.eq.append((step0, records["qpos"].shape[1],
-                        int(self.sim.weld_active()[0])))
+        self.eq.append((step0, records["qpos"].shape[1], int(self.sim.weld_active()[0])))
 
     def sample(self, *a):
         pass
@@ -169,8 +167,10 @@ def test_batch_identical_and_per_sim_params():
     q = rec["qpos"][:, :, sim.arm_qpos_adr].copy()
     for i in range(1, 4):
         np.testing.assert_array_equal(q[0], q[i])
-    params = PlantParams(supply_pressure=np.array([14e6, 14e6 * 0.8, 14e6, 14e6]),
-                         payload_mass=np.array([20.0, 20.0, 40.0, 20.0]))
+    params = PlantParams(
+        supply_pressure=np.array([14e6, 14e6 * 0.8, 14e6, 14e6]),
+        payload_mass=np.array([20.0, 20.0, 40.0, 20.0]),
+    )
     sim.reset(rimp_arm.model.HOME_QPOS, params)  # balanced with each simulation's plant
     assert sim.payload_mass().tolist() == [20.0, 20.0, 40.0, 20.0]
     rec = sim.rollout(u)
@@ -255,26 +255,35 @@ def test_bad_scenarios(tmp_path, patch, message):
 
 
 def test_unreachable_cartesian_point(tmp_path):
-    text = GOOD.replace('type = "joint_spline"\ntimes = [0.0, 1.0]\n'
-                        'waypoints = [[0.0, 0.3, -0.9], [0.2, 0.3, -0.9]]',
-                        'type = "cartesian_line"\nstart = [1.6, 0.0, 0.8]\n'
-                        'end = [2.9, 0.0, 0.8]\nspeed = 0.3')
+    text = GOOD.replace(
+        'type = "joint_spline"\ntimes = [0.0, 1.0]\n'
+        "waypoints = [[0.0, 0.3, -0.9], [0.2, 0.3, -0.9]]",
+        'type = "cartesian_line"\nstart = [1.6, 0.0, 0.8]\nend = [2.9, 0.0, 0.8]\nspeed = 0.3',
+    )
     path = _write(tmp_path, text)
     with pytest.raises(ScenarioError, match=r"\[reference\].*unreachable"):
         run_scenario(scenario_mod.load(path))
 
 
 def test_case_b_needs_enough_preview(tmp_path):
-    path = _write(tmp_path, GOOD.replace('[controller]', '[controller]').replace(
-        'type = "joint_spline"', 'type = "joint_spline"\ncase = "B"\npreview = 0'))
+    path = _write(
+        tmp_path,
+        GOOD.replace("[controller]", "[controller]").replace(
+            'type = "joint_spline"', 'type = "joint_spline"\ncase = "B"\npreview = 0'
+        ),
+    )
     with pytest.raises(ScenarioError, match=r"preview: fixed_p needs 1 preview"):
         scenario_mod.load(path)
 
 
 def test_cli_bad_file_exit_status_2(tmp_path):
     path = _write(tmp_path, GOOD.replace("[scenario]", "[scenario]\ncolour = 1"))
-    p = subprocess.run([sys.executable, "-m", "rimp_arm", "run", path], capture_output=True,
-                       text=True, cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, "-m", "rimp_arm", "run", path],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
     assert path in p.stderr and "colour" in p.stderr
@@ -295,17 +304,39 @@ def test_deterministic_metrics(tmp_path):
 
 def test_metrics_keys_and_cli_json(tmp_path):
     out = tmp_path / "m.json"
-    p = subprocess.run([sys.executable, "-m", "rimp_arm", "run", "pressure_drop", "--quiet",
-                        "--metrics", str(out)],
-                       capture_output=True, text=True, cwd=tmp_path)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rimp_arm",
+            "run",
+            "pressure_drop",
+            "--quiet",
+            "--metrics",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
     m = json.loads(out.read_text())
-    for key in ("scenario", "controller", "sim_time_s", "wall_time_s", "real_time_factor",
-                "diverged", "tool_path_rms_mm", "joints", "events"):
+    for key in (
+        "scenario",
+        "controller",
+        "sim_time_s",
+        "wall_time_s",
+        "real_time_factor",
+        "diverged",
+        "tool_path_rms_mm",
+        "joints",
+        "events",
+    ):
         assert key in m
     for j in rimp_arm.JOINTS:
         assert {"rms_error_lsb", "max_abs_error_lsb", "within_1lsb", "rms_error_rad"} <= set(
-            m["joints"][j])
+            m["joints"][j]
+        )
     assert m["sim_time_s"] == pytest.approx(12.0)
     assert m["events"][0]["type"] == "supply_pressure"
     assert m["events"][0]["after"]["n"] > 0

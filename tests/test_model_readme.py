@@ -38,10 +38,15 @@ def table():
 def test_masses_ranges_and_areas(table, arm_model):
     m = arm_model
     assert _nums(table["Turret / waist/turret `mass`"][0])[0] == m.body("turret").mass[0]
-    assert _nums(table["Upper arm / shoulder/upper arm `mass`"][0])[0] == m.body("upper_arm").mass[0]
+    assert (
+        _nums(table["Upper arm / shoulder/upper arm `mass`"][0])[0] == m.body("upper_arm").mass[0]
+    )
     assert _nums(table["Forearm / elbow/forearm `mass`"][0])[0] == m.body("forearm").mass[0]
-    for sec, joint in (("Turret / waist", "waist"), ("Upper arm / shoulder", "shoulder"),
-                       ("Forearm / elbow", "elbow")):
+    for sec, joint in (
+        ("Turret / waist", "waist"),
+        ("Upper arm / shoulder", "shoulder"),
+        ("Forearm / elbow", "elbow"),
+    ):
         lo, hi = _nums(table[f"{sec}/{joint} `range`"][0])[:2]
         np.testing.assert_allclose([lo, hi], m.joint(joint).range)
     params = {p.actuator: p for p in rimp_arm.valve_params(m)}
