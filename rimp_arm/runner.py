@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
@@ -366,7 +365,3 @@ def format_table(m: Mapping[str, Any]) -> str:
         f"diverged {'YES' if m['diverged'] else 'no'}"
     )
     return "\n".join(lines)
-
-
-def _stderr(msg: str) -> None:
-    print(msg, file=sys.stderr)
