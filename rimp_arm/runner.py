@@ -138,7 +138,11 @@ def run_scenario(
     preview = ctrl.preview
     tool_site = model.site("tool").id
 
-    sim.reset(reference(0.0))
+    # r(t) and the tool reference on the whole physics grid, once: the loop only indexes
+    grid_t = np.arange(total + (preview + 1) * n + 1) * h
+    r_grid = reference(grid_t)
+    tool_grid = reference.tool(grid_t[: total + 1])
+    sim.reset(r_grid[0])
     ctrl.reset(nsim)
     ctx = RunContext(scn, model, sim, ctrl, reference, lsb, n)
     for s in sinks:
@@ -159,7 +163,7 @@ def run_scenario(
     nphys = 0
     diverged = False
     control = np.zeros((nsim, n, model.nu))
-    offsets = np.arange(preview + 1) * ctrl.period
+    offsets = np.arange(preview + 1) * n
     k_done = 0
     try:
         for k in range(nint):
@@ -167,7 +171,7 @@ def run_scenario(
             nk = min(n, total - step0)
             t_k = step0 * h
             psi = quantise(sim.arm_qpos(), lsb)
-            r = np.broadcast_to(reference(t_k + offsets).T, (nsim, 3, preview + 1))
+            r = np.broadcast_to(r_grid[step0 + offsets].T, (nsim, 3, preview + 1))
             profile = ctrl.step(psi, r, n)
             state = ctrl.state()
             for s in sinks:
@@ -184,11 +188,11 @@ def run_scenario(
                     rec = sim.rollout(np.ascontiguousarray(control[:, a:b, :]))
                     for s in sinks:
                         s.physics(step0 + a, rec, control[:, a:b, :])
-                    t_rec = (step0 + a + 1 + np.arange(b - a)) * h
+                    rows = slice(step0 + a + 1, step0 + b + 1)  # records are after each step
                     tool = rec["site_xpos"][:, :, tool_site, :]
-                    tool_sq += ((tool - reference.tool(t_rec)) ** 2).sum(axis=(1, 2))
+                    tool_sq += ((tool - tool_grid[rows]) ** 2).sum(axis=(1, 2))
                     q = rec["qpos"][:, :, sim.arm_qpos_adr]
-                    cont_sq += (((reference(t_rec) - q) / lsb) ** 2).sum(axis=1)
+                    cont_sq += (((r_grid[rows] - q) / lsb) ** 2).sum(axis=1)
                     u = control[:, a:b, :]
                     effort_sq += (u**2).sum(axis=1)
                     saturated += (np.abs(u) >= 1.0).sum(axis=1)
@@ -197,7 +201,7 @@ def run_scenario(
                 _apply_event(sim, ev)  # an event at the very end of the run
             # the sample at the end of the interval, t_{k+1}
             t_s[k] = (step0 + nk) * h
-            ref_s[:, k] = reference(t_s[k])
+            ref_s[:, k] = r_grid[step0 + nk]
             psi_s[:, k] = quantise(sim.arm_qpos(), lsb)
             for name, v in state.items():
                 internals.setdefault(name, np.empty((nsim, nint, 3)))[:, k] = v
