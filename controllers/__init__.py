@@ -4,9 +4,12 @@ with a `Controller` subclass, and an entry in REGISTRY below."""
 from .base import Controller, Param, validate_params
 from .classical_p import ClassicalP
 from .sampled_proportional import FixedP, SampledProportional
+from .sampled_table import SampledTable
+from .sampled_velocity_profile import SampledVelocityProfile
 
 REGISTRY: dict[str, type[Controller]] = {
-    cls.name: cls for cls in (ClassicalP, FixedP, SampledProportional)
+    cls.name: cls
+    for cls in (ClassicalP, FixedP, SampledProportional, SampledVelocityProfile, SampledTable)
 }
 
 __all__ = ["REGISTRY", "Controller", "Param", "validate_params"]
