@@ -34,11 +34,13 @@ class SampledTable(Controller):
     params = {
         "kp": Param(NOMINAL_KP, "nominal gain K_p0 initialising the table (current per rad/s)"),
         "alpha": Param(0.1, "update step alpha of (26) (dimensionless, > 0)"),
-        "range_lsb": Param(64.0, "table covers |r(t+dt) - psi(t)| < range_lsb LSB",
-                           per_joint=False),
+        "range_lsb": Param(
+            64.0, "table covers |r(t+dt) - psi(t)| < range_lsb LSB", per_joint=False
+        ),
         "literal_sign": Param(False, "use sgn eps as printed in (26)", kind="bool"),
-        "deadband_lsb": Param(0.5, "no update while |eps| < deadband (encoder LSBs)",
-                              positive=False),
+        "deadband_lsb": Param(
+            0.5, "no update while |eps| < deadband (encoder LSBs)", positive=False
+        ),
         "entry_min_ratio": Param(0.2, "entries stay within this fraction of their initial value"),
         "entry_max_ratio": Param(5.0, "entries stay within this multiple of their initial value"),
     }
@@ -74,10 +76,14 @@ class SampledTable(Controller):
         u = self.table[ii, jj, bb]
         new = u + alpha * u * s[ii, jj]
         base = self.table0[jj, bb]
-        lo = np.minimum(base * self.per_channel("entry_min_ratio")[ii, jj],
-                        base * self.per_channel("entry_max_ratio")[ii, jj])
-        hi = np.maximum(base * self.per_channel("entry_min_ratio")[ii, jj],
-                        base * self.per_channel("entry_max_ratio")[ii, jj])
+        lo = np.minimum(
+            base * self.per_channel("entry_min_ratio")[ii, jj],
+            base * self.per_channel("entry_max_ratio")[ii, jj],
+        )
+        hi = np.maximum(
+            base * self.per_channel("entry_min_ratio")[ii, jj],
+            base * self.per_channel("entry_max_ratio")[ii, jj],
+        )
         self.table[ii, jj, bb] = np.clip(new, lo, hi)
 
     def command(self, d: np.ndarray) -> np.ndarray:

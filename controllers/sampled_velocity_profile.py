@@ -32,7 +32,8 @@ class SampledVelocityProfile(SampledProportional):
     params = {
         **SampledProportional.params,
         "v1_difference": Param(
-            False, "V1 from the last two encoder readings instead of the last commanded V3",
+            False,
+            "V1 from the last two encoder readings instead of the last commanded V3",
             kind="bool",
         ),
     }

@@ -142,7 +142,7 @@ def run_scenario(
     grid_t = np.arange(total + (preview + 1) * n + 1) * h
     r_grid = reference(grid_t)
     tool_grid = reference.tool(grid_t[: total + 1])
-    sim.reset(r_grid[0])
+    sim.reset(r_grid[0], payload_at=None if plant["payload_attached"] else plant["payload_start"])
     ctrl.reset(nsim)
     ctx = RunContext(scn, model, sim, ctrl, reference, lsb, n)
     for s in sinks:

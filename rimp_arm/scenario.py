@@ -93,6 +93,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "supply_pressure": Key(_num(0.0), "a pressure in Pa > 0", None),
         "payload_mass": Key(_num(0.0), "a mass in kg > 0", None),
         "encoder_bits": Key(_int(4, 24), "an integer in 4..24 (bits per revolution)", 12),
+        "payload_attached": Key(lambda v: isinstance(v, bool), "true or false", True),
+        "payload_start": Key(
+            _vec(3),
+            "[x, y, z] (m) where the released payload starts (payload_attached = false only)",
+            None,
+        ),
     },
     "reference": {
         "type": Key(
@@ -255,6 +261,14 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
                 out[key] = spec.default
         data[section] = out
 
+    plant = data["plant"]
+    if not plant["payload_attached"] and plant["payload_start"] is None:
+        raise ScenarioError(
+            f"{where}: [plant].payload_start: required when "
+            "payload_attached = false; must be [x, y, z] in m"
+        )
+    if plant["payload_attached"] and plant["payload_start"] is not None:
+        raise ScenarioError(f"{where}: [plant].payload_start: only with payload_attached = false")
     ref = data["reference"]
     for key in REQUIRED_REFERENCE_KEYS[ref["type"]]:
         if ref[key] is None:

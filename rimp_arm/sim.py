@@ -97,9 +97,12 @@ class Simulator:
 
     # --- state -----------------------------------------------------------------------
 
-    def reset(self, arm_qpos, params: PlantParams | None = None) -> None:
-        """All simulations at rest at arm_qpos (rad), payload welded on, pressures that hold
-        the arm (per simulation, from its payload mass and supply pressure)."""
+    def reset(
+        self, arm_qpos, params: PlantParams | None = None, payload_at: Sequence[float] | None = None
+    ) -> None:
+        """All simulations at rest at arm_qpos (rad) with pressures that hold the arm (per
+        simulation, from its payload mass and supply pressure). The payload is welded to the
+        flange, or, with payload_at (m, world), released and resting there (for pick-up)."""
         self.batch.reset(keyframe=self.model.key("home").id)
         if params is not None:
             self.set_payload_mass(params.payload_mass)
@@ -114,10 +117,15 @@ class Simulator:
                 model = self.batch.get_model(i)
                 d = self._scratch
                 mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
+                if payload_at is not None:
+                    d.eq_active[self.weld] = 0
+                    d.joint("payload_free").qpos = (*payload_at, 1.0, 0.0, 0.0, 0.0)
                 set_arm_pose(model, d, arm_qpos)
                 d.act[:] = hold_pressures(model, d, supply=supply[i])
                 cache[key] = (d.qpos.copy(), d.act.copy())
             qpos[i], act[i] = cache[key]
+        if payload_at is not None:
+            self.payload_drop()
         self.batch.bind("qvel")[:] = 0.0
         self.batch.bind("ctrl")[:] = 0.0
         self.batch.forward()
