@@ -118,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
     ls = sub.add_parser("list", help="list bundled scenarios, controllers and models")
     ls.set_defaults(func=cmd_list)
+    from rimp_arm.reproduce import add_parsers
+
+    add_parsers(sub)  # reproduce, identify
     return p
 
 

@@ -56,3 +56,87 @@ def rise_time_63(qvel: np.ndarray, dt: float, steady: float) -> float:
     if idx.size == 0:
         raise ValueError("response never reaches 63% of the steady value")
     return float((idx[0] + 1) * dt)
+
+
+# --- identification along a path (`rimp-arm identify`) ------------------------------------
+
+
+@dataclass
+class PathIdentification:
+    """Model (3) fitted in windows along a scenario's path, per joint.
+
+    t_s: window centres (s); tau_s, gain: (nwin, 3) fitted J/g (s) and velocity gain 1/g
+    (rad/s per unit current); dominance: RMS(g psi') / RMS(J psi'') over the run, (3,).
+    """
+
+    scenario: str
+    window_s: float
+    t_s: np.ndarray
+    tau_s: np.ndarray
+    gain: np.ndarray
+    dominance: np.ndarray
+    excitation: float
+
+    def summary(self) -> dict:
+        joints = ("waist", "shoulder", "elbow")
+        out = {
+            "scenario": self.scenario,
+            "window_s": self.window_s,
+            "excitation_current": self.excitation,
+            "joints": {},
+        }
+        for j, name in enumerate(joints):
+            g = self.gain[:, j]
+            ok = np.isfinite(g) & (g > 0)
+            out["joints"][name] = {
+                "tau_median_ms": float(np.nanmedian(self.tau_s[:, j]) * 1e3),
+                "tau_max_ms": float(np.nanmax(self.tau_s[:, j]) * 1e3),
+                "gain_min": float(g[ok].min()) if ok.any() else float("nan"),
+                "gain_max": float(g[ok].max()) if ok.any() else float("nan"),
+                "gain_variation": float(g[ok].max() / g[ok].min()) if ok.any() else float("nan"),
+                "g_dominance": float(self.dominance[j]),
+            }
+        return out
+
+
+def fit_window(u: np.ndarray, v: np.ndarray, v0: float, dt: float) -> ConceptualFit:
+    """fit_conceptual_model for a window that starts at velocity v0 (rad/s)."""
+    vv = np.concatenate([[v0], v])
+    acc = np.diff(vv) / dt
+    vm = 0.5 * (vv[1:] + vv[:-1])
+    a = np.column_stack([acc, vm])
+    (j, g), *_ = np.linalg.lstsq(a, u, rcond=None)
+    return ConceptualFit(float(j), float(g))
+
+
+def identify_path(
+    u: np.ndarray,
+    qvel: np.ndarray,
+    dt: float,
+    window_s: float = 0.5,
+    scenario: str = "",
+    excitation: float = 0.0,
+) -> PathIdentification:
+    """Fit model (3) per joint in consecutive windows of a 1 kHz record.
+
+    u, qvel: (nstep, 3) applied valve current and joint velocity after each step.
+    """
+    n = int(round(window_s / dt))
+    nwin = len(u) // n
+    tau = np.full((nwin, 3), np.nan)
+    gain = np.full((nwin, 3), np.nan)
+    num = np.zeros(3)
+    den = np.zeros(3)
+    for w in range(nwin):
+        sl = slice(w * n, (w + 1) * n)
+        for j in range(3):
+            v0 = qvel[w * n - 1, j] if w else 0.0
+            fit = fit_window(u[sl, j], qvel[sl, j], v0, dt)
+            if fit.g_per_unit > 0:
+                tau[w, j] = fit.tau_s
+                gain[w, j] = fit.velocity_gain
+            vv = np.concatenate([[v0], qvel[sl, j]])
+            num[j] += ((fit.g_per_unit * 0.5 * (vv[1:] + vv[:-1])) ** 2).sum()
+            den[j] += ((fit.J_per_unit * np.diff(vv) / dt) ** 2).sum()
+    t = (np.arange(nwin) + 0.5) * window_s
+    return PathIdentification(scenario, window_s, t, tau, gain, np.sqrt(num / den), excitation)

@@ -116,8 +116,12 @@ def run_scenario(
     sinks: Sequence[Sink] = (),
     progress: Callable[[float], None] | None = None,
     nthread: int = 1,
+    wrap_controller: Callable[[Controller], Controller] | None = None,
 ) -> RunResult:
-    """Run a validated scenario; returns metrics and sampling-instant arrays."""
+    """Run a validated scenario; returns metrics and sampling-instant arrays.
+
+    wrap_controller: replaces the scenario's controller by wrap_controller(controller)
+    (e.g. to superimpose an identification excitation)."""
     wall0 = time.perf_counter()
     plant = scn["plant"]
     model = load_model(
@@ -131,6 +135,8 @@ def run_scenario(
     reference = build_reference(scn, geometry)
     lsb = 2 * math.pi / 2 ** plant["encoder_bits"]
     ctrl = make_controller(scn, lsb)
+    if wrap_controller is not None:
+        ctrl = wrap_controller(ctrl)
     h = sim.timestep
     n = steps_per_period(scn["controller"]["period"], h, "[controller].period")
     total = int(round(scn["scenario"]["duration"] / h))

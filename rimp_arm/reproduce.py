@@ -1,0 +1,402 @@
+"""`rimp-arm reproduce` (the paper's section-4 claims in one command) and
+`rimp-arm identify` (the conceptual-model check of model (3)/(5) along a path)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rimp_arm.controllers import Controller
+from rimp_arm.identify import PathIdentification, identify_path
+from rimp_arm.runner import RunResult, load_for_run, run_scenario
+
+#: (label, controller, parameters): the laws compared, both sign forms of (23) and (26)
+LAWS: list[tuple[str, str, dict[str, Any]]] = [
+    ("classical P", "classical_p", {}),
+    ("fixed-gain (24)", "fixed_p", {}),
+    ("(i) (22)+(23)", "sampled_velocity_profile", {}),
+    ("(i) literal sign", "sampled_velocity_profile", {"literal_sign": True}),
+    ("(ii) (24)+(23)", "sampled_proportional", {}),
+    ("(ii) literal sign", "sampled_proportional", {"literal_sign": True}),
+    ("(iii) (25)+(26)", "sampled_table", {}),
+    ("(iii) literal sign", "sampled_table", {"literal_sign": True}),
+]
+#: condition -> bundled scenario
+CONDITIONS: dict[str, str] = {
+    "nominal": "painting_line",
+    "pressure -20%": "pressure_drop",
+    "payload change": "payload_drop",
+    "combined": "combined_fault",
+}
+JOINTS = ("waist", "shoulder", "elbow")
+VERY_RARELY = 0.95  # "very rarely exceeded one bit": at least 95% of instants within 1 LSB
+
+
+def _run(scenario: str, controller: str, params: Mapping[str, Any], quick: bool) -> RunResult:
+    overrides: dict[str, Any] = {f"controller.{k}": v for k, v in params.items()}
+    if quick:
+        overrides["scenario.duration"] = 8.0
+    return run_scenario(load_for_run(scenario, overrides, controller))
+
+
+def _worst(m: Mapping[str, Any], key: str, fn=min) -> float:
+    return fn(m["joints"][j][key] for j in JOINTS)
+
+
+def _fmt3(m: Mapping[str, Any], key: str, scale: float = 1.0, f: str = ".1f") -> str:
+    return " / ".join(format(m["joints"][j][key] * scale, f) for j in JOINTS)
+
+
+def evaluate_claims(results: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> list[dict]:
+    """The paper's section-4 claims against the metrics: [{claim, holds, evidence}]."""
+
+    def w(cond: str, law: str) -> float:
+        return _worst(results[cond][law], "within_1lsb_after_settle")
+
+    def mx(cond: str, law: str) -> float:
+        return _worst(results[cond][law], "max_abs_error_lsb_after_settle", max)
+
+    adaptive = ["(i) (22)+(23)", "(ii) (24)+(23)", "(iii) (25)+(26)"]
+    claims = []
+    ev = [
+        f"{law}: {100 * w('pressure -20%', law):.1f}% (worst joint), max |e| "
+        f"{mx('pressure -20%', law):.2f} LSB"
+        for law in adaptive
+    ]
+    claims.append(
+        {
+            "claim": "With the oil pressure suddenly decreased by 20%, the errors at sampling times "
+            "very rarely exceed one encoder bit (cases (i), (ii), (iii)); taken as >= 95% "
+            "of sampling instants within 1 LSB on every joint",
+            "holds": all(w("pressure -20%", law) >= VERY_RARELY for law in adaptive),
+            "evidence": "; ".join(ev),
+        }
+    )
+    diffs = {c: w(c, "(ii) (24)+(23)") - w(c, "(i) (22)+(23)") for c in results}
+    claims.append(
+        {
+            "claim": "(ii) does as well as (i); taken as (ii) within 2 points of (i) or better, in "
+            "every condition",
+            "holds": all(d >= -0.02 for d in diffs.values()),
+            "evidence": "; ".join(
+                f"{c}: (ii) - (i) = {100 * d:+.1f} points" for c, d in diffs.items()
+            ),
+        }
+    )
+    iii = {c: w(c, "(iii) (25)+(26)") for c in results}
+    claims.append(
+        {
+            "claim": "(iii) is also very satisfactory although its update is slow; taken as >= 95% "
+            "within 1 LSB on every joint in every condition",
+            "holds": all(v >= VERY_RARELY for v in iii.values()),
+            "evidence": "; ".join(f"{c}: {100 * v:.1f}%" for c, v in iii.items()),
+        }
+    )
+    fixed = {law: w("pressure -20%", law) for law in ("classical P", "fixed-gain (24)")}
+    claims.append(
+        {
+            "claim": "(design notes) a fixed-gain controller tuned for nominal conditions does not "
+            "keep the errors within one bit after the pressure drop",
+            "holds": all(v < VERY_RARELY for v in fixed.values()),
+            "evidence": "; ".join(f"{law}: {100 * v:.1f}%" for law, v in fixed.items()),
+        }
+    )
+    signs = []
+    for lit, da in (
+        ("(i) literal sign", "(i) (22)+(23)"),
+        ("(ii) literal sign", "(ii) (24)+(23)"),
+        ("(iii) literal sign", "(iii) (25)+(26)"),
+    ):
+        signs.append(
+            f"{da.split()[0]} nominal: direction-aware {100 * w('nominal', da):.1f}% / "
+            f"literal {100 * w('nominal', lit):.1f}%, max |e| {mx('nominal', da):.2f} / "
+            f"{mx('nominal', lit):.2f} LSB"
+        )
+    claims.append(
+        {
+            "claim": "(testbed) on reversing motion the printed sign of (23)/(26) adapts the wrong "
+            "way for negative moves; the direction-aware form does better",
+            "holds": all(
+                w(c, da) >= w(c, lit)
+                for c in results
+                for lit, da in (
+                    ("(i) literal sign", "(i) (22)+(23)"),
+                    ("(ii) literal sign", "(ii) (24)+(23)"),
+                    ("(iii) literal sign", "(iii) (25)+(26)"),
+                )
+            ),
+            "evidence": "; ".join(signs),
+        }
+    )
+    return claims
+
+
+def _plots(out: Path, runs: Mapping[str, Mapping[str, RunResult]], events) -> list[str]:
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    show = ["fixed-gain (24)", "(i) (22)+(23)", "(ii) (24)+(23)", "(iii) (25)+(26)"]
+    for cond, by_law in runs.items():
+        fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
+        for j, name in enumerate(JOINTS):
+            ax = axes[j]
+            ax.axhspan(-1, 1, color="0.85", label="±1 LSB")
+            for law in show:
+                r = by_law[law]
+                ax.plot(r.t, r.err_lsb[0, :, j], lw=0.8, label=law)
+            ax.set_ylabel(f"{name} error (LSB)")
+            ax.set_ylim(-4, 4)
+        for law in ("(ii) (24)+(23)", "(i) (22)+(23)"):
+            r = by_law[law]
+            if "kp" in r.internals:
+                for j, name in enumerate(JOINTS):
+                    kp = r.internals["kp"][0, :, j]
+                    axes[3].plot(r.t, kp / kp[0], lw=0.8, label=f"{law} {name}")
+        axes[3].set_ylabel("K_p / K_p(0)")
+        axes[3].set_xlabel("time (s)")
+        for ax in axes:
+            for ev in events[cond]:
+                ax.axvline(ev["t"], color="k", ls="--", lw=0.8)
+        axes[0].legend(loc="upper right", fontsize=7, ncol=3)
+        axes[3].legend(loc="upper right", fontsize=6, ncol=2)
+        fig.suptitle(f"{cond}: error at sampling instants (encoder LSB), events dashed")
+        fig.tight_layout()
+        name = f"errors_{cond.replace(' ', '_').replace('%', 'pct').replace('-', 'minus')}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        files.append(name)
+    return files
+
+
+def identify(
+    scenario: str = "painting_line",
+    excitation: float = 0.1,
+    window_s: float = 1.0,
+    seed: int = 0,
+    duration: float | None = None,
+) -> PathIdentification:
+    """Drive the scenario's path open loop, u = K_p0 dr/dt (the nominal gains of fixed_p, no
+    feedback), plus a random valve-current excitation (amplitude `excitation`, steps held
+    50-150 ms, independent per joint), and fit model (3) per joint in windows along the path.
+    The holds are longer than the oil-column resonance period (20-50 ms), which model (3)
+    does not describe."""
+    rng = np.random.default_rng(seed)
+
+    class Excited(Controller):
+        name = "open_loop+excitation"
+
+        def __init__(self, inner: Controller) -> None:
+            self.inner = inner
+            self.period, self.njoint, self.lsb = inner.period, inner.njoint, inner.lsb
+            self.preview = inner.preview
+            self.values = inner.values
+            self.level = np.zeros(3)
+            self.left = np.zeros(3, dtype=int)
+
+        def reset(self, nsim: int) -> None:
+            self.inner.reset(nsim)
+            self.nsim = nsim
+
+        def step(self, psi, ref, nstep):
+            kp = np.broadcast_to(self.inner.values["kp"], psi.shape)
+            ff = kp * (ref[..., 1] - ref[..., 0]) / self.period  # open loop: psi unused
+            u = np.repeat(ff[:, None, :], nstep, axis=1)
+            for k in range(nstep):
+                for j in range(3):
+                    if self.left[j] <= 0:
+                        self.level[j] = excitation * rng.choice([-1.0, 1.0])
+                        self.left[j] = rng.integers(50, 151)
+                    self.left[j] -= 1
+                u[:, k, :] += self.level
+            return np.clip(u, -1.0, 1.0)
+
+        def state(self):
+            return self.inner.state()
+
+    class Collect:
+        def start(self, run):
+            self.dofs = run.sim.arm_dof_adr
+            self.u, self.v = [], []
+
+        def physics(self, step0, records, control):
+            self.u.append(control[0].copy())
+            self.v.append(records["qvel"][0][:, self.dofs].copy())
+
+        def sample(self, *args):
+            pass
+
+        def event(self, *args):
+            pass
+
+        def close(self):
+            pass
+
+    overrides: dict[str, Any] = {}
+    if duration is not None:
+        overrides["scenario.duration"] = duration
+    scn = load_for_run(scenario, overrides, "fixed_p")
+    sink = Collect()
+    run_scenario(scn, sinks=[sink], wrap_controller=Excited)
+    u, v = np.concatenate(sink.u), np.concatenate(sink.v)
+    return identify_path(u, v, 0.001, window_s, scenario=scn.name, excitation=excitation)
+
+
+def _identify_table(s: Mapping[str, Any]) -> list[str]:
+    lines = [
+        "| joint | J/g median (ms) | J/g max (ms) | velocity gain 1/g min..max (rad/s per unit) "
+        "| max/min | RMS(g psi') / RMS(J psi'') |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, j in s["joints"].items():
+        lines.append(
+            f"| {name} | {j['tau_median_ms']:.2f} | {j['tau_max_ms']:.2f} | "
+            f"{j['gain_min']:.3f}..{j['gain_max']:.3f} | {j['gain_variation']:.2f} | "
+            f"{j['g_dominance']:.1f} |"
+        )
+    return lines
+
+
+def reproduce(out: Path, quick: bool = False, echo=print) -> dict[str, Any]:
+    """Run every law in every condition; write report.md, metrics.json and PNGs into out."""
+    out.mkdir(parents=True, exist_ok=True)
+    runs: dict[str, dict[str, RunResult]] = {}
+    metrics: dict[str, dict[str, Any]] = {}
+    events: dict[str, list] = {}
+    for cond, scenario in CONDITIONS.items():
+        runs[cond], metrics[cond] = {}, {}
+        for label, ctrl, params in LAWS:
+            r = _run(scenario, ctrl, params, quick)
+            runs[cond][label] = r
+            metrics[cond][label] = r.metrics
+            events[cond] = r.metrics["events"]
+            echo(f"  {cond:15s} {label:20s} within 1 LSB {_fmt3(r.metrics, 'within_1lsb', 100)} %")
+    claims = evaluate_claims(metrics)
+    ident = identify(duration=8.0 if quick else None).summary()
+    plots = _plots(out, runs, events)
+
+    lines = [
+        "# rimp-arm: reproduction of the paper's section-4 claims",
+        "",
+        f"{'Quick version (8 s runs). ' if quick else ''}Plant: the RIMP-1000-class arm of "
+        "`models/rimp1000` with its README parameters (not tuned for this report); 12-bit "
+        "encoders (1 LSB = 1.534 mrad); sampling period 50 ms; physics 1 kHz. Errors are "
+        "r(t_k) minus the encoder reading at the sampling instants, in LSB. Per-joint columns "
+        "are waist / shoulder / elbow; 'after settle' excludes the first second.",
+        "",
+        "Conditions: " + "; ".join(f"**{c}** = `{s}`" for c, s in CONDITIONS.items()) + ".",
+        "",
+        "## Claims",
+        "",
+    ]
+    for c in claims:
+        lines += [
+            f"- **{'HOLDS' if c['holds'] else 'DOES NOT HOLD'}**: {c['claim']}.",
+            f"  {c['evidence']}.",
+        ]
+    lines += [
+        "",
+        "## Results",
+        "",
+        "| condition | law | within 1 LSB after settle (%) | max abs error (LSB) | "
+        "RMS (LSB) | tool path RMS (mm) | events: within 1 LSB before -> after (%) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for cond in CONDITIONS:
+        for label, _, _ in LAWS:
+            m = metrics[cond][label]
+            evs = (
+                "; ".join(
+                    f"{e['type']} {e['t']:g} s: "
+                    + "/".join(f"{100 * x:.0f}" for x in e["before"].get("within_1lsb", []))
+                    + " -> "
+                    + "/".join(f"{100 * x:.0f}" for x in e["after"].get("within_1lsb", []))
+                    for e in m["events"]
+                )
+                or "-"
+            )
+            lines.append(
+                f"| {cond} | {label} | {_fmt3(m, 'within_1lsb_after_settle', 100)} | "
+                f"{_fmt3(m, 'max_abs_error_lsb', f='.2f')} | {_fmt3(m, 'rms_error_lsb', f='.2f')} "
+                f"| {m['tool_path_rms_mm']:.2f} | {evs} |"
+            )
+    lines += [
+        "",
+        "## Conceptual model (3)/(5) along the painting path",
+        "",
+        f"Open-loop drive of `{ident['scenario']}` (u = K_p0 dr/dt, no feedback) plus a "
+        f"random valve-current excitation of ±{ident['excitation_current']:g} (steps "
+        "held 50-150 ms); model (3) "
+        f"J psi'' + g psi' = u fitted in {ident['window_s']:g} s windows.",
+        "",
+    ]
+    lines += _identify_table(ident)
+    dom = min(j["g_dominance"] for j in ident["joints"].values())
+    var = max(j["gain_variation"] for j in ident["joints"].values())
+    taus = max(j["tau_max_ms"] for j in ident["joints"].values())
+    lines += [
+        "",
+        f"g psi' dominates J psi'' by a factor of at least {dom:.1f} on every joint "
+        f"({'as' if dom > 3 else 'unlike what'} the paper found for RIMP-1000); the fitted "
+        f"time constants are at most {taus:.1f} ms (paper: at most 1-2 ms); the velocity "
+        f"gain varies by up to a factor {var:.2f} along the path.",
+        "",
+        "## Plots",
+        "",
+    ]
+    lines += [f"![{p}]({p})" for p in plots]
+    lines += [
+        "",
+        "Every metric: `metrics.json`. Command: `rimp-arm reproduce"
+        + (" --quick" if quick else "")
+        + f" --out {out}`.",
+        "",
+    ]
+    report = "\n".join(lines)
+    (out / "report.md").write_text(report)
+    blob = {"quick": quick, "claims": claims, "identify": ident, "results": metrics}
+    (out / "metrics.json").write_text(json.dumps(blob, indent=2, allow_nan=True) + "\n")
+    return blob
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    echo = (lambda *a: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
+    blob = reproduce(out, quick=args.quick, echo=echo)
+    text = (out / "report.md").read_text()
+    print(text.split("## Conceptual")[0].strip())
+    print(f"\nreport: {out / 'report.md'}")
+    return 0 if blob else 1
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    res = identify(args.scenario, excitation=args.excitation, window_s=args.window)
+    s = res.summary()
+    print("\n".join(_identify_table(s)))
+    if args.json:
+        Path(args.json).write_text(json.dumps(s, indent=2) + "\n")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    r = sub.add_parser("reproduce", help="run every law in every condition; write a report")
+    r.add_argument("--out", default="out/reproduce", help="report directory")
+    r.add_argument("--quick", action="store_true", help="8 s runs (for CI)")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=cmd_reproduce)
+    i = sub.add_parser("identify", help="fit model (3) along a scenario's path")
+    i.add_argument("scenario", nargs="?", default="painting_line")
+    i.add_argument("--excitation", type=float, default=0.1, help="valve-current amplitude")
+    i.add_argument("--window", type=float, default=1.0, help="fit window (s)")
+    i.add_argument("--json", metavar="PATH", help="write the summary as JSON")
+    i.set_defaults(func=cmd_identify)

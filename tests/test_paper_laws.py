@@ -1,0 +1,117 @@
+"""Section 4's laws against hand-computed single-interval examples, and the report command."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rimp_arm.controllers import REGISTRY
+
+LSB = 2 * np.pi / 4096
+DT = 0.05
+
+
+def test_profile_22_area_and_shape():
+    """(22a,b): the area under V over the interval is r(t+dt) - psi(t); V starts at V1,
+    passes V2 at dt/2 and ends at V3 = [r(t+2dt) - psi(t)] / (2 dt); continuous at dt/2."""
+    c = REGISTRY["sampled_velocity_profile"](DT, 3, LSB, kp=1.0)
+    c.reset(1)
+    c.v3_prev = np.array([[0.10, -0.05, 0.0]])  # V1: the velocity commanded for t
+    psi = np.array([[0.2, -0.1, 0.3]])
+    d1 = np.array([[0.008, -0.004, 0.001]])  # r(t+dt) - psi(t)
+    d2 = np.array([[0.015, -0.009, 0.003]])  # r(t+2dt) - psi(t)
+    ref = np.stack([psi, psi + d1, psi + d2], axis=-1)
+    v = c.profile(psi, ref, 50)
+    h = DT / 50
+    np.testing.assert_allclose(v.sum(axis=1) * h, d1, rtol=1e-12)
+    v1, v3 = np.array([0.10, -0.05, 0.0]), d2[0] / (2 * DT)
+    v2 = 2 * d1[0] / DT - (v1 + v3) / 2
+    # midpoint samples: tau = h/2 and dt - h/2, linear in between
+    np.testing.assert_allclose(v[0, 0], v1 + 2 * (v2 - v1) * 0.01)
+    np.testing.assert_allclose(v[0, -1], v2 + 2 * (v3 - v2) * (0.99 - 0.5))
+    np.testing.assert_allclose(v[0, 24], v1 + 2 * (v2 - v1) * 0.49)
+    np.testing.assert_allclose(v[0, 25], v2 + 2 * (v3 - v2) * 0.01)
+    # the next interval starts from this one's V3
+    np.testing.assert_allclose(c.v3_prev[0], v3)
+
+
+def test_law_22_output_is_gain_times_profile():
+    c = REGISTRY["sampled_velocity_profile"](DT, 3, LSB, kp=[0.5, 1.0, 2.0])
+    c.reset(1)
+    psi = np.zeros((1, 3))
+    ref = np.stack([psi, psi + 0.002, psi + 0.004], axis=-1)
+    u = c.step(psi, ref, 50)
+    # V1 = 0, V3 = 0.04, V2 = 0.08 - 0.02 = 0.06 rad/s; area 0.002 rad
+    np.testing.assert_allclose(u.sum(axis=1) * DT / 50, [[0.5 * 0.002, 0.002, 2 * 0.002]])
+
+
+def test_table_25_indexing_and_init():
+    c = REGISTRY["sampled_table"](DT, 3, LSB, kp=1.0, range_lsb=4)
+    c.reset(1)
+    d = np.array([[0.0, 0.99, 1.0]]) * LSB
+    np.testing.assert_array_equal(c.bin_of(d), [[4, 4, 5]])  # l = 0, 0, 1 (+L = 4)
+    d = np.array([[-0.01, -1.0, -4.5]]) * LSB
+    np.testing.assert_array_equal(c.bin_of(d), [[3, 3, -1]])  # l = -1, -1, outside
+    # u^(l) = K_p0 (l + 1/2) dpsi / dt
+    np.testing.assert_allclose(c.table[0, 0], (np.arange(-4, 4) + 0.5) * LSB / DT)
+    # outside the table: the edge entry extrapolated proportionally
+    u = c.command(np.array([[7.0, -7.0, 2.5]]) * LSB)
+    np.testing.assert_allclose(u[0], [7.0 * LSB / DT, -7.0 * LSB / DT, 2.5 * LSB / DT])
+
+
+@pytest.mark.parametrize("literal", [False, True])
+def test_table_26_updates_one_entry(literal):
+    """(26): only the entry used over the last interval moves, by alpha u^(l) sgn eps
+    (times sgn d when direction-aware)."""
+    alpha = 0.1
+    c = REGISTRY["sampled_table"](
+        DT, 3, LSB, kp=1.0, alpha=alpha, range_lsb=8, literal_sign=literal
+    )
+    c.reset(1)
+    t0 = c.table.copy()
+    psi = np.zeros((1, 3))
+    d = np.array([[3.2, -2.7, 5.0]]) * LSB  # bins l = 3, -3, 5
+    c.step(psi, np.stack([psi, psi + d], axis=-1), 50)
+    np.testing.assert_array_equal(c.table, t0)  # nothing to judge yet
+    # joints 0 and 1 lag by 2 LSB in their direction of motion; joint 2 is within 0.3 LSB
+    psi1 = d - np.array([[2.0, -2.0, 0.3]]) * LSB
+    c.step(psi1, np.stack([d, d], axis=-1), 50)
+    changed = np.argwhere(c.table != t0)
+    assert sorted(map(tuple, changed)) == [(0, 0, 3 + 8), (0, 1, -3 + 8)]
+    np.testing.assert_allclose(c.table[0, 0, 11], t0[0, 0, 11] * (1 + alpha))
+    expected = (1 - alpha) if literal else (1 + alpha)  # u < 0 there
+    np.testing.assert_allclose(c.table[0, 1, 5], t0[0, 1, 5] * expected)
+
+
+def test_identify_finds_flow_source_joints():
+    """Model (3) fitted along the painting path: g psi' dominates J psi'' and the fitted
+    time constants are a few ms at most, as the paper found for RIMP-1000."""
+    from rimp_arm.reproduce import identify
+
+    s = identify(duration=6.0).summary()
+    for name, j in s["joints"].items():
+        assert j["g_dominance"] > 3.0, (name, j)
+        assert 0 < j["tau_max_ms"] <= 5.0, (name, j)
+        assert j["gain_min"] > 0
+
+
+def test_reproduce_quick_writes_report(tmp_path):
+    out = tmp_path / "rep"
+    p = subprocess.run(
+        [sys.executable, "-m", "rimp_arm", "reproduce", "--quick", "--quiet", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert p.returncode == 0, p.stderr
+    report = (out / "report.md").read_text()
+    assert "## Claims" in report and "HOLD" in report
+    blob = json.loads((out / "metrics.json").read_text())
+    assert len(blob["claims"]) == 5
+    assert set(blob["results"]) == {"nominal", "pressure -20%", "payload change", "combined"}
+    assert len(blob["results"]["combined"]) == 8
+    pngs = list(out.glob("*.png"))
+    assert len(pngs) == 4 and all(p.stat().st_size > 10_000 for p in pngs)
+    assert "within 1 LSB" in p.stdout
