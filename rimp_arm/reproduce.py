@@ -72,8 +72,8 @@ def evaluate_claims(results: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> l
     ]
     claims.append(
         {
-            "claim": "With the oil pressure suddenly decreased by 20%, the errors at sampling times "
-            "very rarely exceed one encoder bit (cases (i), (ii), (iii)); taken as >= 95% "
+            "claim": "With the oil pressure suddenly decreased by 20%, the errors at sampling "
+            "times very rarely exceed one encoder bit (cases (i), (ii), (iii)); taken as >= 95% "
             "of sampling instants within 1 LSB on every joint",
             "holds": all(w("pressure -20%", law) >= VERY_RARELY for law in adaptive),
             "evidence": "; ".join(ev),
