@@ -63,7 +63,8 @@ def evaluate_claims(results: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> l
     def mx(cond: str, law: str) -> float:
         return _worst(results[cond][law], "max_abs_error_lsb_after_settle", max)
 
-    adaptive = ["(i) (22)+(23)", "(ii) (24)+(23)", "(iii) (25)+(26)"]
+    # the paper states the pressure-drop result for cases (i) and (ii)
+    adaptive = ["(i) (22)+(23)", "(ii) (24)+(23)"]
     claims = []
     ev = [
         f"{law}: {100 * w('pressure -20%', law):.1f}% (worst joint), max |e| "
@@ -73,7 +74,7 @@ def evaluate_claims(results: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> l
     claims.append(
         {
             "claim": "With the oil pressure suddenly decreased by 20%, the errors at sampling "
-            "times very rarely exceed one encoder bit (cases (i), (ii), (iii)); taken as >= 95% "
+            "times very rarely exceed one encoder bit (cases (i) and (ii)); taken as >= 95% "
             "of sampling instants within 1 LSB on every joint",
             "holds": all(w("pressure -20%", law) >= VERY_RARELY for law in adaptive),
             "evidence": "; ".join(ev),
@@ -90,13 +91,22 @@ def evaluate_claims(results: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> l
             ),
         }
     )
-    iii = {c: w(c, "(iii) (25)+(26)") for c in results}
+    iii = {
+        c: f"{100 * w(c, '(iii) (25)+(26)'):.1f}% (worst joint; "
+        + " / ".join(
+            f"{100 * results[c]['(iii) (25)+(26)']['joints'][j]['within_1lsb_after_settle']:.1f}"
+            for j in JOINTS
+        )
+        + ")"
+        for c in results
+    }
+    iii_ok = all(w(c, "(iii) (25)+(26)") >= VERY_RARELY for c in results)
     claims.append(
         {
             "claim": "(iii) is also very satisfactory although its update is slow; taken as >= 95% "
             "within 1 LSB on every joint in every condition",
-            "holds": all(v >= VERY_RARELY for v in iii.values()),
-            "evidence": "; ".join(f"{c}: {100 * v:.1f}%" for c, v in iii.items()),
+            "holds": iii_ok,
+            "evidence": "; ".join(f"{c}: {v}" for c, v in iii.items()),
         }
     )
     fixed = {law: w("pressure -20%", law) for law in ("classical P", "fixed-gain (24)")}
@@ -267,6 +277,28 @@ def _identify_table(s: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _table_convergence(quick: bool) -> dict[str, Any]:
+    """Case (iii) on a long painting run: within-1-LSB fraction per block of time."""
+    duration, legs = (24.0, 6) if quick else (45.0, 12)
+    r = run_scenario(
+        load_for_run(
+            "painting_line",
+            {"scenario.duration": duration, "reference.legs": legs},
+            "sampled_table",
+        )
+    )
+    e = np.abs(r.err_lsb[0])
+    edges = np.linspace(1.0, duration, 5)
+    blocks = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        sel = (r.t > a) & (r.t <= b)
+        frac = (e[sel] <= 1.0).mean(axis=0)
+        blocks.append(
+            (round(float(a), 1), round(float(b), 1), " / ".join(f"{100 * x:.1f}%" for x in frac))
+        )
+    return {"duration": duration, "blocks": blocks}
+
+
 def reproduce(out: Path, quick: bool = False, echo=print) -> dict[str, Any]:
     """Run every law in every condition; write report.md, metrics.json and PNGs into out."""
     out.mkdir(parents=True, exist_ok=True)
@@ -282,6 +314,7 @@ def reproduce(out: Path, quick: bool = False, echo=print) -> dict[str, Any]:
             events[cond] = r.metrics["events"]
             echo(f"  {cond:15s} {label:20s} within 1 LSB {_fmt3(r.metrics, 'within_1lsb', 100)} %")
     claims = evaluate_claims(metrics)
+    slow = _table_convergence(quick)
     ident = identify(duration=8.0 if quick else None).summary()
     plots = _plots(out, runs, events)
 
@@ -305,6 +338,13 @@ def reproduce(out: Path, quick: bool = False, echo=print) -> dict[str, Any]:
             f"  {c['evidence']}.",
         ]
     lines += [
+        "",
+        "How slow the update of (26) is: case (iii) on the painting stroke run for "
+        f"{slow['duration']:g} s, fraction of sampling instants within 1 LSB per block "
+        "(waist / shoulder / elbow): "
+        + "; ".join(f"{a:g}-{b:g} s: {v}" for a, b, v in slow["blocks"])
+        + ". The misses fall at the highest commanded displacements per interval, whose "
+        "table entries are visited a few times per stroke and adapt one step per visit.",
         "",
         "## Results",
         "",
@@ -364,7 +404,13 @@ def reproduce(out: Path, quick: bool = False, echo=print) -> dict[str, Any]:
     ]
     report = "\n".join(lines)
     (out / "report.md").write_text(report)
-    blob = {"quick": quick, "claims": claims, "identify": ident, "results": metrics}
+    blob = {
+        "quick": quick,
+        "claims": claims,
+        "identify": ident,
+        "table_convergence": slow,
+        "results": metrics,
+    }
     (out / "metrics.json").write_text(json.dumps(blob, indent=2, allow_nan=True) + "\n")
     return blob
 
