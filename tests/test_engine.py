@@ -8,10 +8,10 @@ import sys
 import mujoco
 import numpy as np
 import pytest
-from rimp_arm.controllers import REGISTRY
 
 import rimp_arm
 from rimp_arm import scenario as scenario_mod
+from rimp_arm.controllers import REGISTRY
 from rimp_arm.reference import ArmGeometry, UnreachableError
 from rimp_arm.runner import Sink, load_for_run, quantise, run_scenario
 from rimp_arm.scenario import ScenarioError

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from rimp_arm.controllers import REGISTRY
 
 LSB = 2 * np.pi / 4096
