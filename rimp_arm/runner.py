@@ -115,13 +115,14 @@ def run_scenario(
     scn: Scenario,
     sinks: Sequence[Sink] = (),
     progress: Callable[[float], None] | None = None,
-    nthread: int = 1,
+    nthread: int | None = None,
     wrap_controller: Callable[[Controller], Controller] | None = None,
 ) -> RunResult:
     """Run a validated scenario; returns metrics and sampling-instant arrays.
 
     wrap_controller: replaces the scenario's controller by wrap_controller(controller)
-    (e.g. to superimpose an identification excitation)."""
+    (e.g. to superimpose an identification excitation). nthread: Batch threads; default
+    one per simulation up to the CPU count (results are bit-identical at any count)."""
     wall0 = time.perf_counter()
     plant = scn["plant"]
     model = load_model(
@@ -130,6 +131,8 @@ def run_scenario(
         payload_mass=plant["payload_mass"],
     )
     nsim = scn["scenario"]["nsim"]
+    if nthread is None:
+        nthread = max(1, min(nsim, os.cpu_count() or 1))
     sim = Simulator(model, nsim=nsim, nthread=nthread)
     geometry = refmod.ArmGeometry.from_model(model)
     reference = build_reference(scn, geometry)
