@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
+import signal
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -57,6 +60,62 @@ def _parse_sets(items: list[str]) -> dict:
     return out
 
 
+def _log_sinks(args: argparse.Namespace) -> tuple[list, list[str]]:
+    """The sinks asked for on the command line, and a line per file for people."""
+    sinks: list = []
+    where: list[str] = []
+    if args.plot and Path(args.plot).suffix.lower() != ".png":
+        raise ScenarioError(f"--plot {args.plot}: the figure is a PNG; give a path ending in .png")
+    if args.mcap or args.rrd or args.spawn or args.connect is not None or args.plot:
+        from rimp_arm import logs
+    if args.mcap:
+        sinks.append(logs.McapSink(args.mcap))
+        where.append(f"MCAP (Foxglove): {args.mcap}")
+    if args.rrd or args.spawn or args.connect is not None:
+        url = args.connect or logs.rerun_sink.DEFAULT_URL
+        if args.connect is not None and not args.spawn and not logs.rerun_sink.reachable(url):
+            raise ScenarioError(
+                f"--connect {url}: no Rerun viewer listens there (start one with `rerun`, "
+                "or use --spawn)"
+            )
+        sinks.append(logs.RerunSink(args.rrd, spawn=args.spawn, connect=args.connect))
+        if args.rrd:
+            where.append(f"Rerun recording: {args.rrd}  (open it: rimp-arm view {args.rrd})")
+        if args.spawn or args.connect is not None:
+            where.append(f"Rerun viewer: {args.connect or logs.rerun_sink.DEFAULT_URL}")
+    if args.plot:
+        sinks.append(logs.PlotSink(args.plot))
+        where.append(f"plot: {args.plot}")
+    return sinks, where
+
+
+class _Interrupted:
+    """SIGINT and SIGTERM raise KeyboardInterrupt once; repeats are ignored while the files
+    are finished (a second Ctrl-C must not cut the MCAP summary short)."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._old: dict[int, object] = {}
+
+    def __enter__(self) -> _Interrupted:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread: leave signals alone
+                pass
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        if self.signal is not None:
+            return
+        self.signal = signum
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from rimp_arm.runner import format_table, load_for_run, run_scenario
 
@@ -64,16 +123,50 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(msg, file=sys.stderr)
 
-    scn = load_for_run(args.scenario, _parse_sets(args.set), args.controller, note)
-    progress = None if args.quiet else _progress_printer()
-    result = run_scenario(scn, progress=progress)
+    with _Interrupted() as interrupted:
+        scn = load_for_run(args.scenario, _parse_sets(args.set), args.controller, note)
+        sinks, where = _log_sinks(args)
+        printer = None if args.quiet else _progress_printer()
+        reached = [0.0]
+
+        def progress(frac: float) -> None:
+            reached[0] = frac
+            if printer is not None:
+                printer(frac)
+
+        try:
+            result = run_scenario(scn, sinks, progress=progress)
+        except KeyboardInterrupt:
+            name = signal.Signals(interrupted.signal).name if interrupted.signal else "SIGINT"
+            t = reached[0] * scn["scenario"]["duration"]
+            print(f"\nrimp-arm: {name}: stopped at t = {t:.2f} s simulated", file=sys.stderr)
+            for line in where:
+                print(f"  finished {line}", file=sys.stderr)
+            return 130
     if args.metrics:
         write_json_atomic(Path(args.metrics), result.metrics)
     if not args.quiet:
         print(format_table(result.metrics))
         if args.metrics:
             print(f"metrics written to {args.metrics}")
+        for line in where:
+            print(f"written {line}")
     return 1 if result.metrics["diverged"] else 0
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Open a .rrd in the Rerun viewer (the one shipped with rerun-sdk)."""
+    path = Path(args.path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such file")
+    cmd = [sys.executable, "-m", "rerun_cli", str(path)]
+    if args.print_command:
+        print(shlex.join(cmd))
+        return 0
+    try:
+        return subprocess.call(cmd)
+    except KeyboardInterrupt:
+        return 130
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -115,9 +208,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--metrics", metavar="PATH", help="write the metrics as JSON")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    r.add_argument(
+        "--mcap", metavar="PATH", help="write an MCAP log for Foxglove (1 kHz state, 3D arm)"
+    )
+    r.add_argument("--rrd", metavar="PATH", help="write a Rerun recording (.rrd)")
+    r.add_argument("--spawn", action="store_true", help="stream to a Rerun viewer it starts")
+    r.add_argument(
+        "--connect",
+        metavar="URL",
+        nargs="?",
+        const="",
+        help="stream to a running Rerun viewer (default rerun+http://127.0.0.1:9876/proxy)",
+    )
+    r.add_argument(
+        "--plot", metavar="PATH.png", help="write a figure: error in LSB, gains, pressures"
+    )
     r.set_defaults(func=cmd_run)
     ls = sub.add_parser("list", help="list bundled scenarios, controllers and models")
     ls.set_defaults(func=cmd_list)
+    v = sub.add_parser("view", help="open a Rerun recording (.rrd) in the Rerun viewer")
+    v.add_argument("path", metavar="PATH.rrd")
+    v.add_argument("--print-command", action="store_true", help=argparse.SUPPRESS)
+    v.set_defaults(func=cmd_view)
     from rimp_arm.reproduce import add_parsers
 
     add_parsers(sub)  # reproduce, identify

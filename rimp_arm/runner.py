@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
@@ -22,7 +23,12 @@ from rimp_arm.sim import Simulator, steps_per_period
 @runtime_checkable
 class Sink(Protocol):
     """Receives the run as it happens (loggers implement this; the engine never imports
-    them). Arrays passed in are reused by the engine: copy what you keep."""
+    them). Arrays passed in are reused by the engine: copy what you keep.
+
+    A sink may also have a `fields` attribute: mjData fields it needs in `records` beyond
+    the engine's (sim.RECORD), e.g. ("xpos", "xquat"); runs without such a sink record
+    nothing extra. close() is called once whatever happens after start() (an exception,
+    KeyboardInterrupt, divergence)."""
 
     def start(self, run: RunContext) -> None: ...
 
@@ -135,6 +141,9 @@ def run_scenario(
     if nthread is None:
         nthread = max(1, min(nsim, os.cpu_count() or 1))
     sim = Simulator(model, nsim=nsim, nthread=nthread)
+    extra = [f for s in sinks for f in getattr(s, "fields", ())]
+    if extra:
+        sim.record_also(extra)
     geometry = refmod.ArmGeometry.from_model(model)
     reference = build_reference(scn, geometry)
     lsb = 2 * math.pi / 2 ** plant["encoder_bits"]
@@ -155,8 +164,7 @@ def run_scenario(
     sim.reset(r_grid[0], payload_at=None if plant["payload_attached"] else plant["payload_start"])
     ctrl.reset(nsim)
     ctx = RunContext(scn, model, sim, ctrl, reference, lsb, n)
-    for s in sinks:
-        s.start(ctx)
+    started: list[Sink] = []
 
     events_at: dict[int, list[dict[str, Any]]] = {}
     for ev in scn["events"]:
@@ -176,6 +184,9 @@ def run_scenario(
     offsets = np.arange(preview + 1) * n
     k_done = 0
     try:
+        for s in sinks:
+            s.start(ctx)
+            started.append(s)
         for k in range(nint):
             step0 = k * n
             nk = min(n, total - step0)
@@ -222,9 +233,10 @@ def run_scenario(
                 break
             if progress is not None:
                 progress(t_s[k] / (total * h))
-    finally:
-        for s in sinks:
-            s.close()
+    except BaseException:  # KeyboardInterrupt included: files are finished, then it goes on
+        _close_sinks(started, keep_going=True)
+        raise
+    _close_sinks(started)
 
     t_s, ref_s, psi_s = t_s[:k_done], ref_s[:, :k_done], psi_s[:, :k_done]
     internals = {k: v[:, :k_done] for k, v in internals.items()}
@@ -283,6 +295,22 @@ def run_scenario(
             }
         )
     return RunResult(m, t_s, ref_s, psi_s, err, internals)
+
+
+def _close_sinks(sinks: Sequence[Sink], keep_going: bool = False) -> None:
+    """Close every sink even if one fails; the first failure is raised afterwards, or
+    only reported when another exception is already on its way (keep_going)."""
+    first: BaseException | None = None
+    for s in sinks:
+        try:
+            s.close()
+        except BaseException as exc:
+            if keep_going:
+                print(f"rimp-arm: closing {type(s).__name__} failed: {exc!r}", file=sys.stderr)
+            elif first is None:
+                first = exc
+    if first is not None:
+        raise first
 
 
 def _apply_event(sim: Simulator, ev: Mapping[str, Any]) -> None:

@@ -59,7 +59,19 @@ class Simulator:
         self._inertia_per_kg = model.body_inertia[self.payload] / model.body_mass[self.payload]
         self._scratch = mujoco.MjData(model)
         self.step_count = 0
+        #: fields every rollout records (RECORD plus what sinks asked for)
+        self.record: tuple[str, ...] = RECORD
         self._out: dict[int, dict[str, np.ndarray]] = {}
+
+    def record_also(self, fields: Sequence[str]) -> None:
+        """Record these mjData fields too (e.g. "xpos", "xquat" for body poses)."""
+        record = tuple(dict.fromkeys((*self.record, *fields)))
+        for name in record:
+            if not hasattr(self._scratch, name):
+                raise ValueError(f"cannot record {name!r}: not an mjData field")
+        if record != self.record:
+            self.record = record
+            self._out.clear()
 
     # --- per-simulation parameters -------------------------------------------------
 
@@ -139,17 +151,18 @@ class Simulator:
 
     def rollout(self, control: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every simulation by control.shape[1] physics steps with the valve
-        currents control (nsim, nstep, nu). Returns the records of RECORD, (nsim, nstep,
-        ...), in buffers reused by the next call of the same length (copy to keep)."""
+        currents control (nsim, nstep, nu). Returns the records of `self.record` (RECORD
+        unless `record_also` added fields), (nsim, nstep, ...), in buffers reused by the
+        next call of the same length (copy to keep)."""
         nstep = control.shape[1]
         out = self._out.get(nstep)
         if out is None:
             out = {}
-            for name in RECORD:
+            for name in self.record:
                 shape = getattr(self._scratch, name).shape
                 out[name] = np.empty((self.nsim, nstep, *shape), dtype=np.float64)
             self._out[nstep] = out
-        self.batch.rollout(nstep, control=control, record=RECORD, out=out)
+        self.batch.rollout(nstep, control=control, record=self.record, out=out)
         self.step_count += nstep
         return out
 
