@@ -17,7 +17,8 @@ $(STAMP): $(BIN)/python pyproject.toml CMakeLists.txt $(shell find rimp_arm cont
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/rimp-arm run payload_drop --metrics out/payload_drop_metrics.json
+	$(BIN)/rimp-arm run payload_drop --metrics out/payload_drop_metrics.json \
+	  --mcap out/payload_drop.mcap --rrd out/payload_drop.rrd --plot out/payload_drop.png
 
 test: $(STAMP)
 	cd tests && ../$(BIN)/python -m pytest -q
