@@ -14,11 +14,11 @@ import time
 import numpy as np
 from mujoco.batch import Batch
 
-from rimp_arm.runner import load_for_run, run_scenario
+from rimp_arm.runner import SinkBase, load_for_run, run_scenario
 from rimp_arm.sim import RECORD
 
 
-class ControlRecorder:
+class ControlRecorder(SinkBase):
     def __init__(self):
         self.chunks = []
 
@@ -29,12 +29,6 @@ class ControlRecorder:
 
     def physics(self, step0, records, control):
         self.chunks.append(control.copy())
-
-    def sample(self, *args):
-        pass
-
-    def event(self, *args):
-        pass
 
     def close(self):
         self.t_end = time.perf_counter()

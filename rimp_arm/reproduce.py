@@ -15,7 +15,7 @@ import numpy as np
 
 from rimp_arm.controllers import Controller
 from rimp_arm.identify import PathIdentification, identify_path
-from rimp_arm.runner import RunResult, load_for_run, run_scenario
+from rimp_arm.runner import RunResult, SinkBase, load_for_run, run_scenario
 
 #: (label, controller, parameters): the laws compared, both sign forms of (23) and (26)
 LAWS: list[tuple[str, str, dict[str, Any]]] = [
@@ -234,7 +234,7 @@ def identify(
         def state(self):
             return self.inner.state()
 
-    class Collect:
+    class Collect(SinkBase):
         def start(self, run):
             self.dofs = run.sim.arm_dof_adr
             self.u, self.v = [], []
@@ -242,15 +242,6 @@ def identify(
         def physics(self, step0, records, control):
             self.u.append(control[0].copy())
             self.v.append(records["qvel"][0][:, self.dofs].copy())
-
-        def sample(self, *args):
-            pass
-
-        def event(self, *args):
-            pass
-
-        def close(self):
-            pass
 
     overrides: dict[str, Any] = {}
     if duration is not None:

@@ -51,6 +51,34 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
+class SinkBase:
+    """A Sink that ignores everything: subclass it and override only the callbacks you
+    need (a probe that watches physics records, a recorder of controls, ...)."""
+
+    def start(self, run: RunContext) -> None:
+        pass
+
+    def physics(self, step0: int, records: Mapping[str, np.ndarray], control: np.ndarray) -> None:
+        pass
+
+    def sample(
+        self,
+        k: int,
+        t: float,
+        ref: np.ndarray,
+        psi: np.ndarray,
+        internals: Mapping[str, np.ndarray],
+        profile: np.ndarray,
+    ) -> None:
+        pass
+
+    def event(self, step: int, event: Mapping[str, Any]) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 @dataclass
 class RunContext:
     scenario: Scenario

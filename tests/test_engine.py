@@ -13,7 +13,7 @@ import rimp_arm
 from rimp_arm import scenario as scenario_mod
 from rimp_arm.controllers import REGISTRY
 from rimp_arm.reference import ArmGeometry, UnreachableError
-from rimp_arm.runner import Sink, load_for_run, quantise, run_scenario
+from rimp_arm.runner import Sink, SinkBase, load_for_run, quantise, run_scenario
 from rimp_arm.scenario import ScenarioError
 from rimp_arm.sim import PlantParams, Simulator, steps_per_period
 
@@ -97,7 +97,7 @@ def test_period_must_be_whole_steps():
         steps_per_period(0.0505, 0.001)
 
 
-class _Recorder:
+class _Recorder(SinkBase):
     def __init__(self):
         self.events, self.eq = [], []
 
@@ -107,14 +107,8 @@ class _Recorder:
     def physics(self, step0, records, control):
         self.eq.append((step0, records["qpos"].shape[1], int(self.sim.weld_active()[0])))
 
-    def sample(self, *a):
-        pass
-
     def event(self, step, ev):
         self.events.append((step, ev["type"]))
-
-    def close(self):
-        pass
 
 
 def _variant(tmp_path, name, duration, event_t, controller=None):

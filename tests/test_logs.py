@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 from rimp_arm import cli
 from rimp_arm.logs import McapSink, PlotSink, RerunSink, protopack, recover
 from rimp_arm.logs.geometry import frames, shapes
-from rimp_arm.runner import load_for_run, run_scenario
+from rimp_arm.runner import SinkBase, load_for_run, run_scenario
 from rimp_arm.sim import RECORD
 
 DURATION = 1.5  # s simulated
@@ -310,21 +310,12 @@ def test_plot_written(logged):
 def test_unlogged_runs_record_nothing_extra(tmp_path):
     seen = {}
 
-    class Plain:
+    class Plain(SinkBase):
         def start(self, run):
             seen["record"] = run.sim.record
 
         def physics(self, step0, records, control):
             seen["keys"] = set(records)
-
-        def sample(self, *a):
-            pass
-
-        def event(self, *a):
-            pass
-
-        def close(self):
-            pass
 
     scn = load_for_run(str(write_scenario(tmp_path / "s.toml")), {}, None)
     run_scenario(scn, [Plain()])
@@ -334,22 +325,10 @@ def test_unlogged_runs_record_nothing_extra(tmp_path):
 def test_sinks_closed_on_interrupt(tmp_path):
     """KeyboardInterrupt inside the run: every started sink is closed, the MCAP finished."""
 
-    class Interrupt:
-        def start(self, run):
-            pass
-
+    class Interrupt(SinkBase):
         def physics(self, step0, records, control):
             if step0 >= 600:
                 raise KeyboardInterrupt
-
-        def sample(self, *a):
-            pass
-
-        def event(self, *a):
-            pass
-
-        def close(self):
-            pass
 
     scn = load_for_run(str(write_scenario(tmp_path / "s.toml")), {}, None)
     path = tmp_path / "i.mcap"
