@@ -174,20 +174,16 @@ def valve_params(model: mujoco.MjModel) -> list[ValveParams]:
         if inst < 0:
             continue
 
-        def cfg(key: str, default: str | None = None, inst: int = inst) -> str:
-            adr = model.plugin_attradr[inst]
-            end = (
-                model.plugin_attradr[inst + 1]
-                if inst + 1 < model.nplugin
-                else len(model.plugin_attr)
-            )
-            raw = bytes(model.plugin_attr[adr:end]).split(b"\0")
-            # attributes are stored in the plugin's declaration order, NUL-separated
-            values = dict(zip(_ATTRIBUTES, [r.decode() for r in raw], strict=False))
-            v = values.get(key, "")
-            if v == "" and default is None:
+        adr = model.plugin_attradr[inst]
+        end = model.plugin_attradr[inst + 1] if inst + 1 < model.nplugin else len(model.plugin_attr)
+        # attributes are stored in the plugin's declaration order, NUL-separated
+        raw = bytes(model.plugin_attr[adr:end]).split(b"\0")
+        values = {k: v.decode() for k, v in zip(_ATTRIBUTES, raw, strict=False) if v}
+
+        def cfg(key: str, default: str | None = None, values: dict = values) -> str:
+            if key not in values and default is None:
                 raise KeyError(key)
-            return v if v != "" else default  # type: ignore[return-value]
+            return values.get(key, default)  # type: ignore[return-value]
 
         supply = float(cfg("supply_pressure", "14e6"))
         area_a = float(cfg("area_a"))

@@ -198,19 +198,28 @@ def joint_states_layout(joints: Sequence[str]) -> Layout:
     return Layout(parts)
 
 
-@functools.cache
-def joint_states_schema() -> bytes:
-    """FileDescriptorSet (serialised) of rimp.HydraulicJointStates."""
+def _proto_file(name: str) -> tuple[Any, Any]:
+    """A FileDescriptorSet holding google.protobuf.Timestamp and a new proto3 file `name`
+    of package rimp that depends on it; returns (set, file)."""
     from google.protobuf import descriptor_pb2, timestamp_pb2
 
     fds = descriptor_pb2.FileDescriptorSet()
     ts = fds.file.add()
     timestamp_pb2.DESCRIPTOR.CopyToProto(ts)
     f = fds.file.add()
-    f.name = "rimp/HydraulicJointStates.proto"
+    f.name = name
     f.package = "rimp"
     f.syntax = "proto3"
     f.dependency.append(ts.name)
+    return fds, f
+
+
+@functools.cache
+def joint_states_schema() -> bytes:
+    """FileDescriptorSet (serialised) of rimp.HydraulicJointStates."""
+    from google.protobuf import descriptor_pb2
+
+    fds, f = _proto_file("rimp/HydraulicJointStates.proto")
     T = descriptor_pb2.FieldDescriptorProto
     joint = f.message_type.add()
     joint.name = "HydraulicJointState"
@@ -305,16 +314,9 @@ def _controller_schema(internals: tuple[str, ...]) -> tuple[bytes, Any]:
     ControllerJoint: name; reference r(t_k) (rad); encoder psi(t_k) (rad); error_lsb
     (r - psi in encoder LSBs); valve_current (the interval's profile, one value per physics
     step after t_k); then the internals (e.g. kp)."""
-    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory, timestamp_pb2
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-    fds = descriptor_pb2.FileDescriptorSet()
-    ts = fds.file.add()
-    timestamp_pb2.DESCRIPTOR.CopyToProto(ts)
-    f = fds.file.add()
-    f.name = "rimp/ControllerSample.proto"
-    f.package = "rimp"
-    f.syntax = "proto3"
-    f.dependency.append(ts.name)
+    fds, f = _proto_file("rimp/ControllerSample.proto")
     T = descriptor_pb2.FieldDescriptorProto
     joint = f.message_type.add(name="ControllerJoint")
     joint.field.add(name="name", number=1, type=T.TYPE_STRING, label=T.LABEL_OPTIONAL)
