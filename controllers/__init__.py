@@ -3,7 +3,16 @@ with a `Controller` subclass, and an entry in REGISTRY below."""
 
 from .analog_pd import AnalogPD
 from .base import ContinuousController, Controller, Param, validate_params
+from .baselines import ComputedTorque, PDGravity
 from .classical_p import ClassicalP
+from .mrac import (
+    MracDubowsky,
+    MracLyapunov,
+    MracSensitivity,
+    MracSPR,
+    MracSPRIntegral,
+    PDFixed,
+)
 from .sampled_proportional import FixedP, SampledProportional
 from .sampled_table import SampledTable
 from .sampled_velocity_profile import SampledVelocityProfile
@@ -17,6 +26,14 @@ REGISTRY: dict[str, type[Controller]] = {
         SampledVelocityProfile,
         SampledTable,
         AnalogPD,
+        PDFixed,
+        MracDubowsky,
+        MracSensitivity,
+        MracLyapunov,
+        MracSPR,
+        MracSPRIntegral,
+        ComputedTorque,
+        PDGravity,
     )
 }
 

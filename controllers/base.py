@@ -46,6 +46,11 @@ class Controller:
     default_period: ClassVar[float] = 0.05
     #: units of the internals `state()` returns, for plots and logs
     state_units: ClassVar[Mapping[str, str]] = {}
+    #: the law reads a tachometer: the engine calls `observe(velocity)` before each step
+    uses_velocity: bool = False
+    #: a centralised baseline: the engine calls `attach(dynamics)` with the arm's model
+    #: (an object with `inverse(psi, dpsi, ddpsi)` and `gravity(psi)`, normalised commands)
+    needs_model: ClassVar[bool] = False
 
     def __init__(self, period: float, njoint: int, lsb: float, **params: Any) -> None:
         """period: sampling period dt (s); lsb: encoder resolution (rad); params: the law's
@@ -79,6 +84,20 @@ class Controller:
             arr = np.broadcast_to(self.values[key], (self.nsim, self.njoint))
             self._channels[key] = arr
         return arr
+
+    @classmethod
+    def check(cls, params: Mapping[str, Any], njoint: int) -> list[str]:
+        """Problems of a combination of (individually valid) parameters, as messages
+        "key: what is wrong; allowed: ..." (e.g. a non-SPR vector of law (21))."""
+        return []
+
+    def observe(self, velocity: np.ndarray) -> None:
+        """The tachometer reading dpsi/dt at t_k (rad/s), (nsim, njoint)."""
+        self.velocity = velocity
+
+    def attach(self, dynamics: Any) -> None:
+        """The arm's dynamics, for a law with `needs_model` (never a decentralised one)."""
+        self.dynamics = dynamics
 
     def step(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
         """One sampling instant.
@@ -155,6 +174,8 @@ def validate_params(cls: type[Controller], params: Mapping[str, Any], njoint: in
             if spec.integer and v != int(v):
                 problems.append(f"{key}: must be a whole number, got {shown}")
                 break
+    if not problems:
+        problems = cls.check(params, njoint)
     return problems
 
 
@@ -169,7 +190,8 @@ class ContinuousController(Controller):
     encoder reading psi and the reference samples held over it (zero-order hold): with
     h = period / nstep, for i = 0 .. nstep - 1
         u_i     = outfcn(t_k + i h, x_i, psi, ref)
-        x_{i+1} = x_i + h updfcn(t_k + i h, x_i, psi, ref).
+        x_{i+1} = project(x_i + h updfcn(t_k + i h, x_i, psi, ref))
+    (`project` is the identity unless a law bounds its states, e.g. gains to an interval).
     At period = h = 1 ms (the default) it is one step per sample: the "analog" laws of
     sections 2-3 of the paper. The discrete map is exactly python-control's
     nlsys(lambda t, x, u, p: x + h f(...), g, dt=h) (tests/test_runner_parts.py).
@@ -190,6 +212,10 @@ class ContinuousController(Controller):
     def updfcn(self, t: float, x: np.ndarray, psi: np.ndarray, ref: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """x after each Euler step, mapped back into its allowed set (default: as is)."""
+        return x
+
     def outfcn(self, t: float, x: np.ndarray, psi: np.ndarray, ref: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
@@ -202,7 +228,7 @@ class ContinuousController(Controller):
         for i in range(nstep):
             t = self.t + i * h
             u[:, i] = self.outfcn(t, x, psi, ref)
-            x = x + h * self.updfcn(t, x, psi, ref)
+            x = self.project(x + h * self.updfcn(t, x, psi, ref))
         self.x = x
         self.t += self.period
         return u

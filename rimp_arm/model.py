@@ -26,7 +26,9 @@ if not (MODELS_DIR / "rimp1000").is_dir():  # running from a source tree (editab
     MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 
 SCENE_XML = MODELS_DIR / "rimp1000" / "scene.xml"
-VARIANTS = ("hydraulic",)
+#: the electric d-c motor arm (PUMA 560 joints 1-3 data, models/electric_arm/README.md)
+ELECTRIC_SCENE_XML = MODELS_DIR / "electric_arm" / "scene.xml"
+VARIANTS = ("hydraulic", "electric")
 JOINTS = ("waist", "shoulder", "elbow")
 
 #: Arm pose of the `home` keyframe (rad), joint order of JOINTS.
@@ -38,6 +40,12 @@ PAYLOAD_MASS_KG = 20.0
 PAYLOAD_HALF_SIZE_M = (0.1, 0.1, 0.1)
 #: Payload centre in the forearm frame: 0.1 m beyond the tool flange (site `tool`).
 PAYLOAD_OFFSET_M = (0.94, 0.0, 0.0)
+#: The electric arm's rated payload (kg): the PUMA 560's 2.5 kg (models/electric_arm/README.md).
+ELECTRIC_RATED_PAYLOAD_KG = 2.5
+#: Its payload: a 0.1 m aluminium-box part, centred 0.05 m beyond its tool flange.
+ELECTRIC_PAYLOAD_MASS_KG = 2.5
+ELECTRIC_PAYLOAD_HALF_SIZE_M = (0.05, 0.05, 0.05)
+ELECTRIC_PAYLOAD_OFFSET_M = (0.5383, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -83,6 +91,8 @@ def compose(
         raise ValueError(f"unknown model variant {variant!r}; allowed: {', '.join(VARIANTS)}")
     supply_pressure = _positive("supply_pressure (Pa)", supply_pressure)
     payload_mass = _positive("payload_mass (kg)", payload_mass)
+    if variant != "hydraulic":
+        raise ValueError(f"compose builds the hydraulic arm; the {variant!r} one: compose_electric")
     root = mjcf.from_path(str(SCENE_XML))
 
     if supply_pressure is not None:
@@ -125,6 +135,59 @@ def compose(
     return root
 
 
+def compose_electric(*, payload_mass: float | None = None) -> mujoco.MjSpec:
+    """The electric arm's scene with the payload on the flange, as an MjSpec (PyMJCF does not
+    know MuJoCo's `<dcmotor>`): the same payload body, weld and keyframe as `compose`."""
+    payload_mass = _positive("payload_mass (kg)", payload_mass)
+    spec = mujoco.MjSpec.from_file(str(ELECTRIC_SCENE_XML))
+    mass = ELECTRIC_PAYLOAD_MASS_KG if payload_mass is None else payload_mass
+    # forearm origin at qpos0: turret 0.54 + shoulder 0.13 up, upper arm 0.4318 along x
+    pos = (0.4318 + ELECTRIC_PAYLOAD_OFFSET_M[0], 0.0, 0.54 + 0.13)
+    body = spec.worldbody.add_body(name="payload", pos=pos)
+    body.add_freejoint(name="payload_free")
+    body.add_geom(
+        name="payload_box",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=ELECTRIC_PAYLOAD_HALF_SIZE_M,
+        mass=mass,
+        rgba=(0.3, 0.6, 0.9, 1),
+        contype=1,
+        conaffinity=3,
+    )
+    spec.add_equality(
+        name="payload_weld",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        name1="forearm",
+        name2="payload",
+        # weld data: anchor (3), relpose pos (3), quat (4), torquescale, (unused)
+        data=[0, 0, 0, *ELECTRIC_PAYLOAD_OFFSET_M, 1, 0, 0, 0, 1, 0],
+        solref=(0.002, 1),
+    )
+    spec.add_exclude(name="payload_forearm", bodyname1="forearm", bodyname2="payload")
+    spec.add_key(name="home")
+    return spec
+
+
+def rigid_payload_model(payload_mass: float = ELECTRIC_PAYLOAD_MASS_KG) -> mujoco.MjModel:
+    """The electric arm with its payload a rigid part of the forearm (no free joint, no
+    weld): the nominal model of the computed-torque baseline and of J_i = M_ii / G_i^2
+    (qpos is the arm's three joints only)."""
+    _positive("payload_mass (kg)", payload_mass)
+    spec = mujoco.MjSpec.from_file(str(ELECTRIC_SCENE_XML))
+    # a body without joints is rigidly part of its parent; its geom gives mass and inertia
+    body = spec.body("forearm").add_body(name="payload", pos=ELECTRIC_PAYLOAD_OFFSET_M)
+    body.add_geom(
+        name="payload_box",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=ELECTRIC_PAYLOAD_HALF_SIZE_M,
+        mass=payload_mass,
+        contype=0,
+        conaffinity=0,
+    )
+    return spec.compile()
+
+
 def _get_config(actuator: mjcf.Element, key: str) -> str | None:
     for cfg in actuator.get_children("config"):
         if cfg.key == key:
@@ -151,12 +214,14 @@ def load_model(
     supply_pressure: float | None = None,
     payload_mass: float | None = None,
 ) -> mujoco.MjModel:
-    """Compile the arm with the plugin loaded.
+    """Compile the arm (with the plugin loaded for the hydraulic one).
 
     Args:
-      variant: "hydraulic" (servo-valve driven joints).
+      variant: "hydraulic" (servo-valve driven joints, models/rimp1000) or "electric" (d-c
+        motors through gears, models/electric_arm).
       supply_pressure: nominal supply pressure p_s of every valve (Pa); default from the MJCF.
-      payload_mass: payload mass (kg); default PAYLOAD_MASS_KG.
+        Hydraulic only.
+      payload_mass: payload mass (kg); default PAYLOAD_MASS_KG (ELECTRIC_PAYLOAD_MASS_KG).
 
     Returns:
       The model; keyframe `home` holds the arm at HOME_QPOS with the payload welded on and
@@ -173,6 +238,12 @@ def load_model(
 def _compiled(
     variant: str, supply_pressure: float | None, payload_mass: float | None
 ) -> mujoco.MjModel:
+    if variant == "electric":
+        if supply_pressure is not None:
+            raise ValueError("supply_pressure: the electric arm has no hydraulic supply")
+        model = compose_electric(payload_mass=payload_mass).compile()
+        _fill_home_keyframe(model)
+        return model
     load_plugin()
     root = compose(variant, supply_pressure=supply_pressure, payload_mass=payload_mass)
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
@@ -191,8 +262,8 @@ def _fill_home_keyframe(model: mujoco.MjModel) -> None:
 
 def set_arm_pose(model: mujoco.MjModel, data: mujoco.MjData, arm_qpos) -> None:
     """Put the arm at arm_qpos (rad) at rest, the payload on the flange if welded, and set
-    the valve states that hold it there (`hold_pressures`) and the holding currents in
-    ctrl. Runs mj_forward."""
+    the actuator states and controls that hold it there (`hold_pressures` and the holding
+    currents of valves; the static torque of a motor). Runs mj_forward."""
     arm_qpos = np.asarray(arm_qpos, dtype=float)
     for name, q in zip(JOINTS, arm_qpos, strict=True):
         data.joint(name).qpos = q
@@ -201,11 +272,26 @@ def set_arm_pose(model: mujoco.MjModel, data: mujoco.MjData, arm_qpos) -> None:
     weld = model.equality("payload_weld").id
     if data.eq_active[weld]:
         fore = data.body("forearm")
-        pos = fore.xpos + fore.xmat.reshape(3, 3) @ np.asarray(PAYLOAD_OFFSET_M)
+        pos = fore.xpos + fore.xmat.reshape(3, 3) @ payload_offset(model)
         data.joint("payload_free").qpos = np.concatenate([pos, fore.xquat])
     data.act[:] = hold_pressures(model, data)
-    data.ctrl[:] = holding_current(model, data.act)
+    data.ctrl[:] = holding_ctrl(model, data)
     mujoco.mj_forward(model, data)
+
+
+def payload_offset(model: mujoco.MjModel) -> np.ndarray:
+    """The welded payload's centre in the forearm frame (m): the weld's compiled relpose."""
+    return np.array(model.eq_data[model.equality("payload_weld").id, 3:6])
+
+
+def holding_ctrl(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """ctrl (nu,) that keeps the arm at rest at data.qpos with data.act: a valve's spool
+    position (its holding current), a motor's static torque (N m, `static_actuator_forces`)."""
+    ctrl = holding_current(model, data.act)
+    motors = np.asarray(model.actuator_plugin) < 0
+    if motors.any():
+        ctrl[motors] = static_actuator_forces(model, data)[motors]
+    return ctrl
 
 
 def valve_params(model: mujoco.MjModel) -> list[ValveParams]:
@@ -383,14 +469,25 @@ def hold_pressures(
 
 
 def holding_current(model: mujoco.MjModel, act: np.ndarray) -> np.ndarray:
-    """The valve currents (nu,) that keep the spools of `act` where they are."""
-    return np.array([act[model.actuator_actadr[i]] for i in range(model.nu)])
+    """The valve currents (nu,) that keep the spools of `act` where they are (0 for an
+    actuator without a valve)."""
+    return np.array(
+        [
+            act[model.actuator_actadr[i]] if model.actuator_plugin[i] >= 0 else 0.0
+            for i in range(model.nu)
+        ]
+    )
 
 
 def supply_pressure_adr(model: mujoco.MjModel) -> np.ndarray:
     """Indices into mjData.plugin_state of each valve's live supply pressure (Pa)."""
     return np.array(
-        [model.plugin_stateadr[model.actuator_plugin[i]] for i in range(model.nu)], dtype=int
+        [
+            model.plugin_stateadr[model.actuator_plugin[i]]
+            for i in range(model.nu)
+            if model.actuator_plugin[i] >= 0
+        ],
+        dtype=int,
     )
 
 

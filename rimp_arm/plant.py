@@ -134,6 +134,17 @@ class Plant:
         `per_sim_params` (key -> (nsim,) array)."""
         raise NotImplementedError
 
+    def psi_scale(self, model: Any) -> np.ndarray:
+        """psi / joint angle per joint (3,): 1 where the encoder is on the joint, the gear
+        ratio where it is on a motor shaft (psi, the paper's coordinate, is then the
+        motor-shaft angle). References, encoder readings and errors are in psi."""
+        return np.ones(len(self.joints))
+
+    def command_scale(self, model: Any) -> np.ndarray | None:
+        """ctrl per unit of the laws' normalised command (nu,), or None when ctrl is the
+        command itself (the valve currents of the hydraulic arm)."""
+        return None
+
     def channel_arrays(self, act: np.ndarray, actuators: np.ndarray, model: Any) -> dict:
         """Channel name -> (..., njoint) values from act rows (..., na)."""
         adr = np.asarray(model.actuator_actadr)[actuators]

@@ -104,6 +104,8 @@ class RunContext:
     plant: Plant = None  # type: ignore[assignment]
     scenarios: list[Scenario] = field(default_factory=list)
     lsb_per_sim: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: psi per joint angle (3,): the gear ratio where the encoder is on a motor shaft
+    psi_scale: np.ndarray = field(default_factory=lambda: np.ones(3))
 
 
 @dataclass
@@ -111,10 +113,11 @@ class RunResult:
     """Metrics and the arrays at sampling instants (for notebooks).
 
     t: (K,) sampling instants t_k (s), k = 1..K; ref, psi: (nsim, K, 3) reference and
-    encoder reading (rad); err_lsb: (nsim, K, 3); internals: name -> (nsim, K, 3), the
-    controller state used over the interval ending at t_k. metrics pools all simulations
-    (metrics["pooled"] says so when nsim > 1); per_sim[i] are simulation i's own metrics,
-    equal to a single run of that simulation's scenario.
+    encoder reading (rad of psi: the joint angle, or the motor-shaft angle where the plant's
+    encoders are on the motors, `Plant.psi_scale`); err_lsb: (nsim, K, 3); internals:
+    name -> (nsim, K, 3), the controller state used over the interval ending at t_k.
+    metrics pools all simulations (metrics["pooled"] says so when nsim > 1); per_sim[i]
+    are simulation i's own metrics, equal to a single run of that simulation's scenario.
     """
 
     metrics: dict[str, Any]
@@ -168,7 +171,16 @@ class ControllerBank(Controller):
         self.name, self.period, self.preview = first.name, first.period, first.preview
         self.njoint, self.lsb, self.values = first.njoint, first.lsb, first.values
         self.state_units = first.state_units
+        self.uses_velocity, self.needs_model = first.uses_velocity, first.needs_model
         self.nsim = 0
+
+    def observe(self, velocity: np.ndarray) -> None:
+        for idx, c in self.groups:
+            c.observe(velocity if len(self.groups) == 1 else velocity[idx])
+
+    def attach(self, oracle: Any) -> None:
+        for _, c in self.groups:
+            c.attach(oracle)
 
     def reset(self, nsim: int) -> None:
         self.nsim = nsim
@@ -267,6 +279,7 @@ class Metrics:
         nsim = ctx.sim.nsim
         self.ctx, self.total, self.r_grid, self.tool_grid = ctx, total, r_grid, tool_grid
         self.lsb = ctx.lsb_per_sim[:, None]
+        self.scale = ctx.psi_scale
         self.tool_site = ctx.model.site("tool").id
         self.qadr = ctx.sim.arm_qpos_adr
         self.t = np.empty(nint)
@@ -298,7 +311,7 @@ class Metrics:
                 self._first = step0 + off + 1  # records are the states after each step
             take = min(n - off, self._buf_q.shape[1] - self._fill)
             dst, src = slice(self._fill, self._fill + take), slice(off, off + take)
-            self._buf_q[:, dst] = rec["qpos"][:, src][:, :, self.qadr]
+            self._buf_q[:, dst] = rec["qpos"][:, src][:, :, self.qadr] * self.scale
             self._buf_tool[:, dst] = rec["site_xpos"][:, src, self.tool_site]
             self._buf_u[:, dst] = u[:, src]
             self._fill += take
@@ -413,13 +426,16 @@ class Metrics:
                 "rms_current": float(np.sqrt(self.effort_sq[sel, j].sum() / nrow)),
                 "saturation_fraction": float(self.saturated[sel, j].sum() / nrow),
             }
-        bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"]
-        worst = float(np.abs(err).max()) if err.size and np.isfinite(err).all() else float("nan")
-        if worst > bound:
+        # 1/8 of a revolution of the joint: of the encoder, times the gear ratio if on a motor
+        bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"] * self.scale
+        worst = np.abs(err).max(axis=(0, 1)) if err.size and np.isfinite(err).all() else None
+        if worst is not None and np.any(worst > bound):
+            j = int(np.argmax(worst / bound))
             m["lost_tracking"] = True
             m["problems"].append(
-                f"tracking lost: an error of {worst:.0f} encoder counts at a sampling instant "
-                f"(bound: 1/{round(1 / LOST_TRACKING_REV)} revolution, {bound:g} counts)"
+                f"tracking lost: an error of {worst[j]:.0f} encoder counts at a sampling instant "
+                f"({JOINTS[j]}; bound: 1/{round(1 / LOST_TRACKING_REV)} joint revolution, "
+                f"{bound[j]:g} counts)"
             )
         if m["diverged"]:
             m["problems"].append(
@@ -504,7 +520,7 @@ def setup(
     nsim = len(scenarios)
     if nthread is None:
         nthread = max(1, min(nsim, os.cpu_count() or 1))
-    sim = Simulator(model, nsim=nsim, nthread=nthread)
+    sim = Simulator(model, nsim=nsim, nthread=nthread, command_scale=plant.command_scale(model))
     extra = [f for s in sinks for f in getattr(s, "fields", ())]
     if extra:
         sim.record_also(extra)
@@ -516,7 +532,12 @@ def setup(
     total = int(round(scn["scenario"]["duration"] / h))
     # r(t) and the tool reference on the whole physics grid, once: the loop only indexes
     npre = ctrl.preview if preview is None else preview
-    r_grid = GridSignal(reference, h, total + (npre + 1) * n + 1)
+    scale = plant.psi_scale(model)
+
+    def r_psi(t: np.ndarray) -> np.ndarray:  # the reference in psi (rad)
+        return reference(t) * scale
+
+    r_grid = GridSignal(r_psi if np.any(scale != 1.0) else reference, h, total + (npre + 1) * n + 1)
     tool_grid = GridSignal(reference.tool, h, total + 1)
     values = {}
     for key in plant.per_sim_params:
@@ -526,10 +547,16 @@ def setup(
     p = scn["plant"]
     if not p["payload_attached"]:
         _check_first_pickup(scn, model, reference)
-    plant.reset(sim, r_grid[0], values, None if p["payload_attached"] else p["payload_start"])
+    plant.reset(
+        sim, r_grid[0] / scale, values, None if p["payload_attached"] else p["payload_start"]
+    )
     ctrl.reset(nsim)
+    if ctrl.needs_model:  # a centralised baseline: the engine lends it the arm's dynamics
+        from rimp_arm.dynamics import ArmDynamics
+
+        ctrl.attach(ArmDynamics(model, plant, nsim))
     ctx = RunContext(
-        scn, model, sim, ctrl, reference, float(lsb[0]), n, plant, list(scenarios), lsb
+        scn, model, sim, ctrl, reference, float(lsb[0]), n, plant, list(scenarios), lsb, scale
     )
     return ctx, r_grid, tool_grid, EventSchedule(scenarios, h), total
 
@@ -561,7 +588,8 @@ class Episode:
         self.acc = Metrics(ctx, self.total, self.nint, self.r_grid, tool_grid)
         self.sinks, self.started = sinks, []
         self.k = 0
-        self.psi = quantise(self.sim.arm_qpos(), self.lsb)
+        self.scale = ctx.psi_scale
+        self.psi = quantise(self.sim.arm_qpos() * self.scale, self.lsb)
         self.ok = True
         # physics steps per rollout call: ~0.2 s of work per call whatever nsim (about
         # 10 us per simulation-step on one thread), so that Ctrl-C is seen within 1 s
@@ -581,6 +609,10 @@ class Episode:
         for s in self.sinks:
             s.start(self.ctx)
             self.started.append(s)
+
+    def velocity(self) -> np.ndarray:
+        """Tachometer reading dpsi/dt at the current sampling instant (rad/s), (nsim, 3)."""
+        return self.sim.arm_qvel() * self.scale
 
     def reference(self) -> np.ndarray:
         """r(t_k + i dt), i = 0..preview: (nsim, 3, 1 + preview) (rad)."""
@@ -605,7 +637,8 @@ class Episode:
             self.acc.physics(step0 + a, rec, u)
         if step0 + nk == self.total:  # an event at the very end of the run
             _events(self.ctx.plant, sim, self.schedule, self.total, sinks, notify=False)
-        self.psi = quantise(sim.arm_qpos(), self.lsb)  # t_{k+1}: this sample, the next's input
+        # t_{k+1}: this sample, the next's input
+        self.psi = quantise(sim.arm_qpos() * self.scale, self.lsb)
         self.ok = self.acc.sample(k, step0 + nk, self.psi, state)
         self.k = k + 1
         return self.ok
@@ -650,7 +683,7 @@ def _check_first_pickup(scn: Scenario, model: Any, reference: refmod.Reference) 
     reference pose (within GRIP_DISTANCE_M), else the scenario asks for a grip in the air."""
     import mujoco
 
-    from rimp_arm.model import PAYLOAD_OFFSET_M
+    from rimp_arm.model import payload_offset
     from rimp_arm.sim import GRIP_DISTANCE_M
 
     for i, ev in enumerate(scn["events"]):
@@ -664,7 +697,7 @@ def _check_first_pickup(scn: Scenario, model: Any, reference: refmod.Reference) 
             d.joint(name).qpos = v
         mujoco.mj_kinematics(model, d)
         fore = d.body("forearm")
-        grip = fore.xpos + fore.xmat.reshape(3, 3) @ np.asarray(PAYLOAD_OFFSET_M)
+        grip = fore.xpos + fore.xmat.reshape(3, 3) @ payload_offset(model)
         dist = float(np.linalg.norm(grip - np.asarray(scn["plant"]["payload_start"])))
         if dist > GRIP_DISTANCE_M:
             raise ScenarioError(
@@ -700,6 +733,8 @@ def run_scenario(
         ep.start()
         while not ep.done:
             r = ep.reference()
+            if ctrl.uses_velocity:
+                ctrl.observe(ep.velocity())
             profile = ctrl.step(ep.psi, r, ep.n)
             ep.advance(profile, ctrl.state(), r)
             if progress is not None:

@@ -17,10 +17,10 @@ from mujoco.batch import Batch
 
 from rimp_arm.model import (
     JOINTS,
-    PAYLOAD_OFFSET_M,
     check_supply_pressure,
     hold_pressures,
-    holding_current,
+    holding_ctrl,
+    payload_offset,
     set_arm_pose,
     supply_pressure_adr,
     valve_params,
@@ -34,9 +34,10 @@ GRIP_DISTANCE_M = 0.1
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Per-simulation plant parameters: supply pressure (Pa) and payload mass (kg)."""
+    """Per-simulation plant parameters: supply pressure (Pa; None for an arm without
+    valves) and payload mass (kg)."""
 
-    supply_pressure: np.ndarray  # (nsim,)
+    supply_pressure: np.ndarray | None  # (nsim,)
     payload_mass: np.ndarray  # (nsim,)
 
 
@@ -52,9 +53,19 @@ def steps_per_period(period: float, timestep: float, what: str = "period") -> in
 
 
 class Simulator:
-    """nsim simulations of `model` (the arm with its servo-valve plugin)."""
+    """nsim simulations of `model` (an arm of rimp_arm.model: servo valves or d-c motors).
 
-    def __init__(self, model: mujoco.MjModel, nsim: int = 1, nthread: int = 1) -> None:
+    command_scale: ctrl = command_scale x the control given to `rollout` (per actuator),
+    e.g. a motor's peak torque (N m) for laws whose output is normalised to [-1, 1]; None:
+    ctrl is the control itself (the valve currents)."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        nsim: int = 1,
+        nthread: int = 1,
+        command_scale: np.ndarray | None = None,
+    ) -> None:
         if nsim < 1:
             raise ValueError(f"nsim must be >= 1, got {nsim}")
         self.model = model
@@ -70,7 +81,9 @@ class Simulator:
         self.compiled_supply = np.array([p.supply_pressure for p in valve_params(model)])
         #: each simulation's nominal supply (Pa), (nsim, nu): the compiled one unless reset()
         #: was given per-simulation values; supply-pressure events scale it
-        self.nominal_supply = np.broadcast_to(self.compiled_supply, (self.nsim, model.nu)).copy()
+        nvalve = len(self.compiled_supply)
+        self.nominal_supply = np.broadcast_to(self.compiled_supply, (self.nsim, nvalve)).copy()
+        self.command_scale = None if command_scale is None else np.asarray(command_scale, float)
         self._inertia_per_kg = model.body_inertia[self.payload] / model.body_mass[self.payload]
         self._scratch = mujoco.MjData(model)
         self.step_count = 0
@@ -144,13 +157,14 @@ class Simulator:
         self.batch.reset(keyframe=self.model.key("home").id)
         if params is not None:
             self.set_payload_mass(params.payload_mass)
-            self.set_supply_pressure(params.supply_pressure)
-            self.nominal_supply = self.supply_pressure.copy()
+            if params.supply_pressure is not None:
+                self.set_supply_pressure(params.supply_pressure)
+                self.nominal_supply = self.supply_pressure.copy()
         masses = self.payload_mass()
         supply = self.supply_pressure.copy()
         qpos, act = self.batch.bind("qpos"), self.batch.bind("act")
         ctrl = self.batch.bind("ctrl")
-        cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for i in range(self.nsim):
             key = (float(masses[i]), *map(float, supply[i]))
             if key not in cache:
@@ -162,9 +176,8 @@ class Simulator:
                     d.joint("payload_free").qpos = (*payload_at, 1.0, 0.0, 0.0, 0.0)
                 set_arm_pose(model, d, arm_qpos)
                 d.act[:] = hold_pressures(model, d, supply=supply[i])
-                cache[key] = (d.qpos.copy(), d.act.copy())
-            qpos[i], act[i] = cache[key]
-            ctrl[i] = holding_current(self.model, act[i])
+                cache[key] = (d.qpos.copy(), d.act.copy(), holding_ctrl(model, d))
+            qpos[i], act[i], ctrl[i] = cache[key]
         if payload_at is not None:
             self.payload_drop()
         self.batch.bind("qvel")[:] = 0.0
@@ -176,14 +189,21 @@ class Simulator:
         """Joint positions (rad), (nsim, 3)."""
         return self._qpos[:, self.arm_qpos_adr]  # fancy indexing: a copy
 
+    def arm_qvel(self) -> np.ndarray:
+        """Joint velocities (rad/s), (nsim, 3)."""
+        return self.batch.bind("qvel")[:, self.arm_dof_adr]
+
     # --- stepping ----------------------------------------------------------------------
 
     def rollout(self, control: np.ndarray) -> dict[str, np.ndarray]:
-        """Advance every simulation by control.shape[1] physics steps with the valve
-        currents control (nsim, nstep, nu). Returns the records of `self.record` (RECORD
-        unless `record_also` added fields), (nsim, nstep, ...), in buffers reused by the
-        next call of the same length (copy to keep)."""
+        """Advance every simulation by control.shape[1] physics steps with the controls
+        control (nsim, nstep, nu) (valve currents; times `command_scale` if set). Returns
+        the records of `self.record` (RECORD unless `record_also` added fields),
+        (nsim, nstep, ...), in buffers reused by the next call of the same length (copy to
+        keep)."""
         nstep = control.shape[1]
+        if self.command_scale is not None:
+            control = control * self.command_scale
         out = self._out.get(nstep)
         if out is None:
             out = {}
@@ -225,17 +245,18 @@ class Simulator:
         """Grip the payload where it is: the weld activates with the current relative pose
         of payload and forearm, so nothing jumps (the gripper closes on the part). Only
         where the payload's centre is within max_distance (m) of the grip point (the
-        welded payload's centre, PAYLOAD_OFFSET_M in the forearm frame); returns the
+        welded payload's centre, `payload_offset` in the forearm frame); returns the
         simulations where it was too far (the grip is refused there, and noted in
         `problems`)."""
         sel = np.arange(self.nsim) if ids is None else np.asarray(ids)
         eq_data = self.batch.expand("eq_data")
         fore = self.model.body("forearm").id
+        offset = payload_offset(self.model)
         refused, gripped = [], []
         for i in sel:
             d = self.batch.get_data(int(i))
             mujoco.mj_kinematics(self.batch.get_model(int(i)), d)
-            grip = d.xpos[fore] + d.xmat[fore].reshape(3, 3) @ np.asarray(PAYLOAD_OFFSET_M)
+            grip = d.xpos[fore] + d.xmat[fore].reshape(3, 3) @ offset
             dist = float(np.linalg.norm(d.xpos[self.payload] - grip))
             if dist > max_distance:
                 refused.append(int(i))

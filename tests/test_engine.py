@@ -23,10 +23,13 @@ LSB = 2 * np.pi / 4096
 # --- controllers -------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(REGISTRY))
+DECENTRALISED = [n for n, c in REGISTRY.items() if not c.needs_model]
+
+
+@pytest.mark.parametrize("name", DECENTRALISED)
 def test_decentralised(name):
-    """Perturbing joint j's measurement and reference leaves joint i's output unchanged,
-    over several intervals (internal state included)."""
+    """Perturbing joint j's measurement (encoder and tachometer) and reference leaves joint
+    i's output unchanged, over several intervals (internal state included)."""
     rng = np.random.default_rng(1)
     a = REGISTRY[name](0.05, 3, LSB)
     b = REGISTRY[name](0.05, 3, LSB)
@@ -39,6 +42,12 @@ def test_decentralised(name):
         psi_b, ref_b = psi.copy(), ref.copy()
         psi_b[:, 1] += 0.05  # perturb joint 1 only
         ref_b[:, 1] -= 0.03
+        if a.uses_velocity:
+            v = rng.normal(0, 0.5, (2, 3))
+            v_b = v.copy()
+            v_b[:, 1] += 0.2
+            a.observe(v)
+            b.observe(v_b)
         ua, ub = a.step(psi, ref, 50), b.step(psi_b, ref_b, 50)
         np.testing.assert_array_equal(ua[..., [0, 2]], ub[..., [0, 2]])
         changed_any |= not np.array_equal(ua[..., 1], ub[..., 1])

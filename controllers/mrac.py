@@ -1,0 +1,472 @@
+"""The model-reference laws of the paper's sections 2-3, per joint (decentralised), run
+"analog" at the physics rate on the `ContinuousController` base (forward Euler).
+
+Joint model (4): J(t) psi'' = u. Control law (6):
+
+(6)   u = K_p (r - psi) - K_v dpsi/dt = -K^T omega,   K = [K_p, K_v]^T,
+      omega = [psi - r, dpsi/dt]^T
+
+Reference model (7):  a y'' + b y' + y = r. With e = y - psi and xi = [e, e']^T the error
+obeys (9) xi' = A_M xi + d omega^T (K/J - phi_0), phi_0 = [1/a, b/a]^T, d = [0, 1]^T,
+A_M = [[0, 1], [-1/a, -b/a]]. The laws differ in how K is adjusted:
+
+  pd_fixed            K' = 0 (law (6) with the initial gains)
+  mrac_dubowsky       (12)-(13): gradient of f = (q0 e + q1 e')^2 / 2 with the sensitivity
+                      functions u = de/da, w = de/db of the reference model
+  mrac_sensitivity    (16) + (19): the sensitivity matrix A = dxi/dz, driven by omega
+  mrac_lyapunov       (20)
+  mrac_spr            (21): K' = -Gamma omega h^T xi, h with G(s) = h^T (sI - A_M)^-1 d SPR
+  mrac_spr_integral   law (6) with integral feedback and the rule (21) on the augmented
+                      error system (derived in `MracSPRIntegral`)
+
+Units: psi, r, y in rad (of psi: the motor-shaft angle on the electric arm); u normalised
+to the peak command (1 = the motor's peak torque), so J is in (normalised command) s^2/rad,
+K_p in 1/rad, K_v in s/rad. Velocity dpsi/dt: a tachometer (`tachometer = true`, the
+engine's `observe`) or the encoder reading through a first-order filter of time constant
+`t_filter`. Robust modifications (Ioannou & Sun 1996, ch. 8), all off by default as in the
+paper: sigma-modification K' -= sigma (K - K(0)); projection of each gain onto [0, max]
+(`kp_max`, `kv_max`, `ki_max`; 0 = no bound); a dead zone (no adaptation while |e| <=
+`dead_zone` rad). Every law exposes the reference-model output as internal `y` and its
+gains `kp`, `kv` (and `ki`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .base import ContinuousController, Param
+
+#: reference model (7) defaults: natural frequency 20 rad/s, critically damped
+A_DEFAULT_S2 = 1.0 / 20.0**2
+B_DEFAULT_S = 2.0 / 20.0
+#: J_i / peak torque at `home` with the rated 2.5 kg payload ((normalised) s^2/rad): the
+#: electric arm's model README, "Rotor-side inertia"; K(0) = J phi_0 matches model (7)
+J_NOMINAL = (1.77e-3, 6.44e-4, 6.36e-4)
+
+
+def _kp0() -> list[float]:
+    return [round(j / A_DEFAULT_S2, 4) for j in J_NOMINAL]
+
+
+def _kv0() -> list[float]:
+    return [round(j * B_DEFAULT_S / A_DEFAULT_S2, 5) for j in J_NOMINAL]
+
+
+COMMON: dict[str, Param] = {
+    "a": Param(A_DEFAULT_S2, "a of the reference model (7) a y'' + b y' + y = r (s^2)"),
+    "b": Param(B_DEFAULT_S, "b of the reference model (7) (s)"),
+    "kp": Param(_kp0(), "initial K_p of (6) (peak command per rad); default J_nominal / a"),
+    "kv": Param(_kv0(), "initial K_v of (6) (peak command per rad/s); default J_nominal b / a"),
+    "tachometer": Param(True, "velocity from the tachometer (else a filtered encoder)", "bool"),
+    "t_filter": Param(0.005, "velocity filter time constant (s), without tachometer"),
+    "sigma": Param(0.0, "sigma-modification K' -= sigma (K - K(0)) (1/s); 0 = off", positive=False),
+    "kp_max": Param(0.0, "projection of K_p onto [0, kp_max]; 0 = off", positive=False),
+    "kv_max": Param(0.0, "projection of K_v onto [0, kv_max]; 0 = off", positive=False),
+    "dead_zone": Param(0.0, "no adaptation while |e| <= dead_zone (rad); 0 = off", positive=False),
+}
+
+
+def lyapunov_p(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """P = P^T > 0 with A_M^T P + P A_M = -I for A_M of (9), in closed form: (..., 2, 2)."""
+    alpha, beta = 1.0 / np.asarray(a, float), np.asarray(b, float) / np.asarray(a, float)
+    p2 = 1.0 / (2.0 * alpha)
+    p3 = (p2 + 0.5) / beta
+    p1 = alpha * p3 + beta * p2
+    return np.stack([np.stack([p1, p2], -1), np.stack([p2, p3], -1)], -2)
+
+
+def is_spr(num: np.ndarray, den: np.ndarray) -> bool:
+    """Whether G(s) = num(s)/den(s) (coefficients, highest power first) is strictly
+    positive real: den Hurwitz, Re G(jw) > 0 for every real w, and for relative degree 1
+    lim_{w->inf} w^2 Re G(jw) > 0 (Ioannou & Sun 1996, Lemma 3.5.4)."""
+    num, den = np.trim_zeros(np.asarray(num, float), "f"), np.asarray(den, float)
+    if num.size == 0 or np.any(np.roots(den).real >= 0.0):
+        return False
+    rel = len(den) - len(num)
+    if rel not in (0, 1) or num[0] / den[0] <= 0.0:
+        return False
+
+    # Re G(jw) |den(jw)|^2 = Re[num(jw) den(-jw)], a polynomial in x = w^2 >= 0
+    def at(poly: np.ndarray, sign: float) -> np.poly1d:  # poly(s) at s = sign * j w, in w
+        c = np.poly1d([0.0])
+        for k, coef in enumerate(poly[::-1]):
+            c = c + np.poly1d([coef * (sign * 1j) ** k] + [0.0] * k)
+        return c
+
+    re = np.poly1d(np.real((at(num, 1.0) * at(den, -1.0)).coeffs))
+    even = re.coeffs[::-1][::2]  # coefficients of w^0, w^2, w^4, ... (odd ones vanish)
+    px = np.poly1d(even[::-1])
+    if px(0.0) <= 0.0 or px.coeffs[0] <= 0.0:
+        return False
+    roots = px.roots
+    return not np.any(
+        (np.abs(roots.imag) < 1e-12 * max(1.0, np.abs(roots).max())) & (roots.real >= 0)
+    )
+
+
+class ModelReferenceLaw(ContinuousController):
+    """Law (6) with the reference model (7) and a gain adjustment `adapt` (K' of a
+    subclass). State per joint: y, y', K, the velocity filter, the law's own states."""
+
+    params: ClassVar[Mapping[str, Param]] = COMMON
+    state_units = {"y": "rad", "kp": "1/rad", "kv": "s/rad"}
+    integral: ClassVar[bool] = False
+    nextra: ClassVar[int] = 0  # the law's own states
+
+    def __init__(self, period: float, njoint: int, lsb: float, **params: Any) -> None:
+        super().__init__(period, njoint, lsb, **params)
+        self.uses_velocity = bool(self.values["tachometer"])
+        self.velocity: np.ndarray | None = None
+        nk = 3 if self.integral else 2
+        self.nk = nk
+        # layout: y, y', [sigma_y], K (nk), filtered psi, [sigma, int e], extra
+        self.iy = 0
+        self.isy = 2
+        self.ik = 3 if self.integral else 2
+        self.if_ = self.ik + nk
+        self.isig = self.if_ + 1
+        self.ix = self.isig + (2 if self.integral else 0)
+        self.nstate = self.ix + self.nextra
+
+    # --- pieces ---------------------------------------------------------------
+
+    def k0(self) -> np.ndarray:
+        k = [self.per_channel("kp"), self.per_channel("kv")]
+        if self.integral:
+            k.append(self.per_channel("ki"))
+        return np.stack(k, -1)
+
+    def phi0(self) -> np.ndarray:
+        a, b = self.per_channel("a"), self.per_channel("b")
+        phi = [1.0 / a, b / a]
+        if self.integral:
+            phi.append(self.per_channel("a_i") / a)
+        return np.stack(phi, -1)
+
+    def _velocity(self, x: np.ndarray, psi: np.ndarray) -> np.ndarray:
+        if self.uses_velocity:
+            if self.velocity is None:
+                raise RuntimeError(f"{self.name}: tachometer = true, but no velocity observed")
+            return self.velocity
+        return (psi - x[..., self.if_]) / self.values["t_filter"]
+
+    def initial_state(self, psi: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        x = np.zeros((*psi.shape, self.nstate))
+        x[..., self.iy] = psi  # the model starts where the joint is, at rest
+        x[..., self.ik : self.ik + self.nk] = self.k0()
+        x[..., self.if_] = psi
+        return x
+
+    def signals(self, x: np.ndarray, psi: np.ndarray, ref: np.ndarray) -> dict[str, np.ndarray]:
+        """r, v, y, y', y'' of (7), e, e', omega (..., nk), xi (..., nk) at (x, psi)."""
+        r = ref[..., 0]
+        a, b = self.per_channel("a"), self.per_channel("b")
+        v = self._velocity(x, psi)
+        y, yd = x[..., self.iy], x[..., self.iy + 1]
+        e, ed = y - psi, yd - v
+        if self.integral:
+            # model (7) with integral action: a y'' + b y' + y - a_i int(r - y) = r
+            sigma_y, sigma, int_e = x[..., self.isy], x[..., self.isig], x[..., self.isig + 1]
+            ydd = (r - y - b * yd + self.per_channel("a_i") * sigma_y) / a
+            omega = np.stack([psi - r, v, -sigma], -1)
+            xi = np.stack([int_e, e, ed], -1)
+        else:
+            ydd = (r - y - b * yd) / a  # (7)
+            omega = np.stack([psi - r, v], -1)
+            xi = np.stack([e, ed], -1)
+        return {"r": r, "v": v, "y": y, "yd": yd, "ydd": ydd, "e": e, "ed": ed,
+                "omega": omega, "xi": xi}  # fmt: skip
+
+    def adapt(self, x: np.ndarray, k: np.ndarray, s: Mapping[str, np.ndarray]) -> np.ndarray:
+        """K' (..., nk); the law's extra states' derivatives go in `self._dextra`."""
+        return np.zeros_like(k)
+
+    def extra_dot(self, x: np.ndarray, s: Mapping[str, np.ndarray]) -> np.ndarray | None:
+        return None
+
+    # --- NonlinearIOSystem ---------------------------------------------------------
+
+    def updfcn(self, t, x, psi, ref):
+        s = self.signals(x, psi, ref)
+        k = x[..., self.ik : self.ik + self.nk]
+        dx = np.zeros_like(x)
+        dx[..., self.iy] = s["yd"]
+        dx[..., self.iy + 1] = s["ydd"]
+        dk = self.adapt(x, k, s)
+        if "sigma" in self.values and np.any(self.values["sigma"]):
+            dk = dk - self.per_channel("sigma")[..., None] * (k - self.k0())
+        if "dead_zone" in self.values and np.any(self.values["dead_zone"]):
+            inside = np.abs(s["e"]) <= self.per_channel("dead_zone")
+            dk = np.where(inside[..., None], 0.0, dk)
+        dx[..., self.ik : self.ik + self.nk] = dk
+        dx[..., self.if_] = (psi - x[..., self.if_]) / self.values["t_filter"]
+        if self.integral:
+            dx[..., self.isy] = s["r"] - s["y"]
+            dx[..., self.isig] = s["r"] - psi
+            dx[..., self.isig + 1] = s["e"]
+        extra = self.extra_dot(x, s)
+        if extra is not None:
+            dx[..., self.ix :] = extra
+        return dx
+
+    def outfcn(self, t, x, psi, ref):
+        k = x[..., self.ik : self.ik + self.nk]
+        s_omega = self.signals(x, psi, ref)["omega"]
+        return -(k * s_omega).sum(-1)  # (6): K_p (r - psi) - K_v psi' [+ K_i int(r - psi)]
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        keys = ["kp_max", "kv_max"] + (["ki_max"] if self.integral else [])
+        for i, key in enumerate(keys):
+            if key not in self.values or not np.any(self.values[key]):
+                continue
+            hi = self.per_channel(key)
+            j = self.ik + i
+            bounded = np.clip(x[..., j], 0.0, np.where(hi > 0, hi, np.inf))
+            x[..., j] = np.where(hi > 0, bounded, x[..., j])
+        return x
+
+    def state(self) -> dict[str, np.ndarray]:
+        if self.x is None:
+            return {}
+        out = {
+            "y": self.x[..., self.iy],
+            "kp": self.x[..., self.ik],
+            "kv": self.x[..., self.ik + 1],
+        }
+        if self.integral:
+            out["ki"] = self.x[..., self.ik + 2]
+        return out
+
+
+class PDFixed(ModelReferenceLaw):
+    """Law (6) with fixed gains K(0); the reference model (7) runs alongside so that
+    e = y - psi compares with the adaptive laws."""
+
+    name = "pd_fixed"
+    params = {
+        k: v for k, v in COMMON.items() if k not in ("sigma", "kp_max", "kv_max", "dead_zone")
+    }
+
+    def updfcn(self, t, x, psi, ref):
+        dx = super().updfcn(t, x, psi, ref)
+        dx[..., self.ik : self.ik + self.nk] = 0.0
+        return dx
+
+
+class MracDubowsky(ModelReferenceLaw):
+    """(12)-(13), Dubowsky & DesForges (1979):
+
+    (12)  K_p' = -(K_p / a) (q0 e + q1 e') (q0 u + q1 u')
+          K_v' = [K_p (q0 w + q1 w') - (K_v / a) (q0 u + q1 u')] (q0 e + q1 e')
+    (13)  a u'' + b u' + u = -y'',   a w'' + b w' + w = -y'
+
+    u = de/da and w = de/db are driven by the reference model only: they do not see psi."""
+
+    name = "mrac_dubowsky"
+    params = {
+        **COMMON,
+        # larger q0 drive the elbow's K_p to 0 or the shoulder's to 1e9 on the bundled paths
+        # (README, "Section 3"): (12) is a gradient rule without a stability proof
+        "q0": Param(0.003, "q0 of the error function (10) f = (q0 e + q1 e')^2 / 2 (1/rad)"),
+        "q1": Param(0.0003, "q1 of (10) (s/rad)"),
+    }
+    nextra = 4  # u, u', w, w'
+
+    def adapt(self, x, k, s):
+        q0, q1, a = self.per_channel("q0"), self.per_channel("q1"), self.per_channel("a")
+        u, ud, w, wd = (x[..., self.ix + i] for i in range(4))
+        se = q0 * s["e"] + q1 * s["ed"]
+        su = q0 * u + q1 * ud
+        sw = q0 * w + q1 * wd
+        kp, kv = k[..., 0], k[..., 1]
+        return np.stack([-(kp / a) * se * su, (kp * sw - (kv / a) * su) * se], -1)
+
+    def extra_dot(self, x, s):
+        a, b = self.per_channel("a"), self.per_channel("b")
+        u, ud, w, wd = (x[..., self.ix + i] for i in range(4))
+        udd = (-s["ydd"] - b * ud - u) / a  # (13)
+        wdd = (-s["yd"] - b * wd - w) / a
+        return np.stack([ud, udd, wd, wdd], -1)
+
+
+class MracSensitivity(ModelReferenceLaw):
+    """(16) + (19):
+
+    (16)  A' = A_M A + d omega^T          (A = dxi/dz, 2 x 2)
+    (19)  K' = -c ||phi_0||^-2 (K^T phi_0) A^T P xi
+
+    P = P^T > 0 solves A_M^T P + P A_M = -I (`lyapunov_p`). A starts at 0."""
+
+    name = "mrac_sensitivity"
+    params = {**COMMON, "c": Param(1000.0, "adaptation gain c > 0 of (17), (19)")}
+    nextra = 4  # A row-major
+
+    def _p(self) -> np.ndarray:
+        return lyapunov_p(self.per_channel("a"), self.per_channel("b"))
+
+    def adapt(self, x, k, s):
+        phi = self.phi0()
+        amat = x[..., self.ix : self.ix + 4].reshape(*x.shape[:-1], 2, 2)
+        p_xi = np.einsum("...ij,...j->...i", self._p(), s["xi"])
+        at_p_xi = np.einsum("...ji,...j->...i", amat, p_xi)
+        scale = self.per_channel("c") * (k * phi).sum(-1) / (phi * phi).sum(-1)
+        return -scale[..., None] * at_p_xi
+
+    def extra_dot(self, x, s):
+        a, b = self.per_channel("a"), self.per_channel("b")
+        amat = x[..., self.ix : self.ix + 4].reshape(*x.shape[:-1], 2, 2)
+        # A_M A: first row is A's second row; second row -A1/a - (b/a) A2
+        da = np.empty_like(amat)
+        da[..., 0, :] = amat[..., 1, :]
+        da[..., 1, :] = -amat[..., 0, :] / a[..., None] - (b / a)[..., None] * amat[..., 1, :]
+        da[..., 1, :] += s["omega"]  # + d omega^T
+        return da.reshape(*x.shape[:-1], 4)
+
+
+class MracLyapunov(ModelReferenceLaw):
+    """(20):  K' = -c ||phi_0||^-2 (K^T phi_0) omega d^T P xi,   c > 1,
+
+    from V = (xi^T P xi + z^T z)/2 under the same assumptions as (19); P as there."""
+
+    name = "mrac_lyapunov"
+    params = {**COMMON, "c": Param(1000.0, "adaptation gain c > 1 of (20)")}
+
+    @classmethod
+    def check(cls, params, njoint):
+        c = np.atleast_1d(params.get("c", cls.params["c"].default))
+        if np.any(c <= 1.0):
+            return [f"c: (20) needs c > 1; allowed: numbers > 1, got {params.get('c')!r}"]
+        return []
+
+    def adapt(self, x, k, s):
+        phi = self.phi0()
+        p = lyapunov_p(self.per_channel("a"), self.per_channel("b"))
+        dp_xi = np.einsum("...j,...j->...", p[..., 1, :], s["xi"])  # d^T P xi
+        scale = self.per_channel("c") * (k * phi).sum(-1) / (phi * phi).sum(-1)
+        return -(scale * dp_xi)[..., None] * s["omega"]
+
+
+def spr_rule(gamma: np.ndarray, omega: np.ndarray, h_xi: np.ndarray) -> np.ndarray:
+    """(21) K' = -Gamma omega h^T xi with Gamma = gamma I: gamma (...), omega (..., n),
+    h_xi = h^T xi (...). Also the Lyapunov rule of Astrom & Wittenmark's Example 5.7
+    (omega the regressor, h^T xi the model-following error), tests/test_mrac.py."""
+    return -np.asarray(gamma)[..., None] * omega * np.asarray(h_xi)[..., None]
+
+
+def spr_range(a: float, b: float) -> str:
+    return f"h0 > 0, h1 > 0 and h0/h1 < b/a = {b / a:g} 1/s"
+
+
+class MracSPR(ModelReferenceLaw):
+    """(21):  K' = -Gamma omega h^T xi,   Gamma = gamma I,
+
+    for J constant. With G(s) = h^T (sI - A_M)^-1 d = (h1 s + h0)/(s^2 + (b/a) s + 1/a)
+    strictly positive real (iff h1 > 0 and 0 < h0/h1 < b/a: Re G(jw) has the sign of
+    h0/a + w^2 (h1 b/a - h0)), the Kalman-Yakubovich lemma gives P with P d = h and
+    V = (xi^T P xi + z^T J Gamma^-1 z)/2 proves xi -> 0. A non-SPR h is refused unless
+    `allow_non_spr = true`."""
+
+    name = "mrac_spr"
+    params = {
+        **COMMON,
+        # the waist's K_p drifts up (to 50-200) and its error grows for gamma >= 0.3 on
+        # electric_waist_swing (Coulomb friction: xi cannot reach 0)
+        "gamma": Param(
+            [0.1, 0.3, 0.3],
+            "Gamma = gamma I of (21), adaptation gain (1/(rad^2 s) in the units of K)",
+        ),
+        "h0": Param(1.0, "h = [h0, h1] of (21): SPR iff h1 > 0 and 0 < h0/h1 < b/a"),
+        "h1": Param(0.1, "h1 of (21) (s)"),
+        "allow_non_spr": Param(
+            False, "accept an h with G(s) not SPR (to show what goes wrong)", "bool"
+        ),
+    }
+
+    @classmethod
+    def _polys(cls, p: Mapping[str, Any], j: int) -> tuple[np.ndarray, np.ndarray, str]:
+        def get(key):
+            v = p.get(key, cls.params[key].default)
+            return float(v[j] if isinstance(v, list) else v)
+
+        a, b = get("a"), get("b")
+        return np.array([get("h1"), get("h0")]), np.array([1.0, b / a, 1.0 / a]), spr_range(a, b)
+
+    @classmethod
+    def check(cls, params, njoint):
+        if params.get("allow_non_spr", False):
+            return []
+        for j in range(njoint):
+            num, den, allowed = cls._polys(params, j)
+            if not is_spr(num, den):
+                return [
+                    f"h0, h1: G(s) = h^T (sI - A_M)^-1 d of (21) is not strictly positive real "
+                    f"for joint {j} (h = [{num[1]:g}, {num[0]:g}]); allowed: {allowed}, or "
+                    "allow_non_spr = true"
+                ]
+        return []
+
+    def _h(self) -> np.ndarray:
+        return np.stack([self.per_channel("h0"), self.per_channel("h1")], -1)
+
+    def adapt(self, x, k, s):
+        return spr_rule(self.per_channel("gamma"), s["omega"], (self._h() * s["xi"]).sum(-1))
+
+
+class MracSPRIntegral(MracSPR):
+    """Law (6) with integral feedback, its gains adjusted by (21) on the augmented error
+    system (the paper: "the gain adjustment rules have to be accordingly changed").
+
+    Law:    u = K_p (r - psi) - K_v psi' + K_i sigma,   sigma = int (r - psi) dt,
+            i.e. u = -K^T omega with omega = [psi - r, psi', -sigma], K = [K_p, K_v, K_i].
+    Model:  a y'' + b y' + y - a_i int (r - y) dt = r  (model (7) with integral action;
+            a_i = 0 is (7)); its characteristic a s^3 + b s^2 + s + a_i is Hurwitz iff
+            0 < a_i < b / a (Routh).
+    Error:  with xi = [int e, e, e'] (e = y - psi),
+            xi' = A_M xi + d omega^T (K/J - phi_0),  phi_0 = [1, b, a_i]/a, d = [0, 0, 1],
+            A_M = [[0, 1, 0], [0, 0, 1], [-a_i/a, -1/a, -b/a]]
+            (subtract J psi'' = -K^T omega from a y'' = -a phi_0^T omega_y and use
+            omega_y - omega = [e, e', int e]).
+    Rule:   K' = -gamma omega h^T xi, h = [h_i, h0, h1]: as (21), xi -> 0 for J constant if
+            G(s) = (h1 s^2 + h0 s + h_i)/(s^3 + (b/a) s^2 + s/a + a_i/a) is SPR (checked
+            numerically, `is_spr`)."""
+
+    name = "mrac_spr_integral"
+    params = {
+        **MracSPR.params,
+        "a_i": Param(5.0, "a_i of the integral reference model (1/s); needs a_i < b/a"),
+        "ki": Param(
+            [10 * k for k in _kp0()], "initial K_i (peak command per rad s)", positive=False
+        ),
+        "h_i": Param(1.0, "h_i of h = [h_i, h0, h1] (1/s)"),
+        "h0": Param(1.0, "h0 of h = [h_i, h0, h1]"),
+        "ki_max": Param(0.0, "projection of K_i onto [0, ki_max]; 0 = off", positive=False),
+    }
+    integral = True
+
+    @classmethod
+    def _polys(cls, p, j):
+        def get(key):
+            v = p.get(key, cls.params[key].default)
+            return float(v[j] if isinstance(v, list) else v)
+
+        a, b, ai = get("a"), get("b"), get("a_i")
+        num = np.array([get("h1"), get("h0"), get("h_i")])
+        den = np.array([1.0, b / a, 1.0 / a, ai / a])
+        return num, den, "h_i, h0, h1 > 0 with G(s) SPR (is_spr), and a_i < b/a"
+
+    @classmethod
+    def check(cls, params, njoint):
+        for j in range(njoint):
+            num, den, _ = cls._polys(params, j)
+            if np.any(np.roots(den).real >= 0):
+                return [f"a_i: the integral reference model is not stable for joint {j}; "
+                        f"allowed: 0 < a_i < b/a = {den[1]:g}"]  # fmt: skip
+        return super().check(params, njoint)
+
+    def _h(self) -> np.ndarray:
+        return np.stack(
+            [self.per_channel("h_i"), self.per_channel("h0"), self.per_channel("h1")], -1
+        )

@@ -1,0 +1,94 @@
+"""The electric d-c motor arm (`models/electric_arm`, PUMA 560 joints 1-3 data) as a plant:
+the paper's model (4) J(t) psi'' = u, psi the motor-shaft angle. The drive takes current
+(torque): the laws of sections 2-3 command u as a torque, so the amplifier's current loop
+(MuJoCo's `<dcmotor input="ff">` with back-EMF compensation up to its voltage rail) is the
+actuator; their normalised output times the peak torque is ctrl. Events: payload drop and
+pick-up; payload mass per simulation."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from rimp_arm.model import (
+    ELECTRIC_PAYLOAD_HALF_SIZE_M,
+    ELECTRIC_RATED_PAYLOAD_KG,
+    load_model,
+)
+from rimp_arm.plant import PAYLOAD_EVENTS, Plant, register
+from rimp_arm.sim import PlantParams, Simulator
+
+#: the heaviest payload a scenario may ask for, as a multiple of the rated one
+MAX_PAYLOAD_RATIO = 3.0
+MIN_PAYLOAD_KG = 1e-3
+MAX_PAYLOAD_REACH_M = 1.2
+
+
+def _scenario_error(msg: str):
+    from rimp_arm.scenario import ScenarioError
+
+    return ScenarioError(msg)
+
+
+@register
+class ElectricArm(Plant):
+    name = "electric"
+    description = "IRb-60-class arm proxy: PUMA 560 joints 1-3, d-c motors through gears"
+    events = PAYLOAD_EVENTS
+    per_sim_params = ("payload_mass",)
+    command = ("motor_torque", "commanded motor torque, normalised to the peak torque")
+    force_doc = "mjData.actuator_force (motor torque at the motor shaft, N m)"
+    joint_states_schema = "rimp.ElectricJointStates"
+
+    @classmethod
+    def check(cls, data: Mapping[str, Any], where: str) -> None:
+        plant = data["plant"]
+        if plant["supply_pressure"] is not None:
+            raise _scenario_error(
+                f"{where}: [plant].supply_pressure: the electric arm has no hydraulic supply; "
+                'allowed: leave it out (model = "hydraulic" has one)'
+            )
+        m = plant["payload_mass"]
+        hi = MAX_PAYLOAD_RATIO * ELECTRIC_RATED_PAYLOAD_KG
+        if m is not None and not MIN_PAYLOAD_KG <= m <= hi:
+            raise _scenario_error(
+                f"{where}: [plant].payload_mass: must be a mass in kg in [{MIN_PAYLOAD_KG:g}, "
+                f"{hi:g}] ({MAX_PAYLOAD_RATIO:g} x the electric arm's rated "
+                f"{ELECTRIC_RATED_PAYLOAD_KG:g} kg), got {m!r}"
+            )
+        start = plant["payload_start"]
+        if start is not None:
+            half = ELECTRIC_PAYLOAD_HALF_SIZE_M[2]
+            reach = math.hypot(start[0], start[1])
+            if start[2] < half - 1e-9 or reach > MAX_PAYLOAD_REACH_M or start[2] > 1.5:
+                raise _scenario_error(
+                    f"{where}: [plant].payload_start: must rest on or above the floor "
+                    f"(z >= {half:g} m, the box's half height), at most 1.5 m up and within "
+                    f"{MAX_PAYLOAD_REACH_M:g} m of the waist axis, got {start!r}"
+                )
+
+    def load_model(self, plant: Mapping[str, Any]):
+        return load_model("electric", payload_mass=plant.get("payload_mass"))
+
+    def psi_scale(self, model: Any) -> np.ndarray:
+        # encoders on the motor shafts: psi = gear x joint angle
+        return np.array([model.actuator(j).gear[0] for j in self.joints])
+
+    def command_scale(self, model: Any) -> np.ndarray:
+        # u = +-1 is the peak torque the amplifier is allowed (ctrlrange, N m)
+        return np.array([model.actuator(j).ctrlrange[1] for j in self.joints])
+
+    def reset(
+        self,
+        sim: Simulator,
+        arm_qpos: np.ndarray,
+        values: Mapping[str, np.ndarray],
+        payload_at: Sequence[float] | None,
+    ) -> None:
+        params = None
+        if "payload_mass" in values:
+            params = PlantParams(None, np.asarray(values["payload_mass"], float))
+        sim.reset(arm_qpos, params, payload_at=payload_at)
