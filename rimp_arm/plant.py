@@ -104,6 +104,9 @@ class Plant:
     command: ClassVar[tuple[str, str]] = ("command", "actuator control")
     #: what actuator_force is, for logs
     force_doc: ClassVar[str] = "mjData.actuator_force"
+    #: its actuators are torque sources and it has a rigid-body model for centralised
+    #: baselines (`Controller.needs_model`: computed torque, gravity compensation)
+    torque_driven: ClassVar[bool] = False
     #: the MCAP schema name of its 1 kHz joint states
     joint_states_schema: ClassVar[str] = "rimp.JointStates"
     #: titles of channel groups in viewers and plots

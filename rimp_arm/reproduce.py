@@ -379,11 +379,29 @@ def _run_jobs(jobs: Mapping[Any, tuple], workers: int | None) -> dict[Any, Any]:
         _close(client, cluster)
 
 
-def reproduce(out: Path, quick: bool = False, echo=print, workers: int = 0) -> dict[str, Any]:
+def reproduce(
+    out: Path, quick: bool = False, echo=print, workers: int = 0, section: str = "all"
+) -> dict[str, Any]:
     """Run every law in every condition, one after another here (workers = 0), or in
     parallel on the sweeps' Dask LocalCluster with `workers` processes (None: one per core);
-    write report.md, metrics.json and PNGs into out. The report is the same either way."""
+    write report.md, metrics.json and PNGs into out. The report is the same either way.
+    section: "4" (the hydraulic arm's sampled-data laws), "3" (the model-reference laws on
+    the electric arm, `rimp_arm.reproduce3`, in this process) or "all"."""
     out.mkdir(parents=True, exist_ok=True)
+    s3 = None
+    if section in ("3", "all"):
+        from rimp_arm.reproduce3 import plots3, section3
+
+        s3 = section3(quick, echo)
+        s3_plots = plots3(out, s3)
+        s3_lines = s3["lines"] + [f"![{p}]({p})" for p in s3_plots] + [""]
+    if section == "3":
+        lines = ["# rimp-arm: reproduction of the paper's section-3 claims", "", *s3_lines]
+        lines += [f"Command: `rimp-arm reproduce --section 3{' --quick' if quick else ''}`.", ""]
+        (out / "report.md").write_text("\n".join(lines))
+        blob3 = {"quick": quick, "section3": {"claims": s3["claims"], "results": s3["results"]}}
+        (out / "metrics.json").write_text(json.dumps(blob3, indent=2, allow_nan=True) + "\n")
+        return blob3
     jobs: dict[Any, tuple] = {
         (cond, label): (_run, scenario, ctrl, params, quick)
         for cond, scenario in CONDITIONS.items()
@@ -500,10 +518,13 @@ def reproduce(out: Path, quick: bool = False, echo=print, workers: int = 0) -> d
         "",
     ]
     lines += [f"![{p}]({p})" for p in plots]
+    lines += [""]
+    if s3 is not None:
+        lines += s3_lines
     lines += [
-        "",
         "Every metric: `metrics.json`. Command: `rimp-arm reproduce"
         + (" --quick" if quick else "")
+        + (f" --section {section}" if section != "all" else "")
         + f" --out {out}`.",
         "",
     ]
@@ -516,6 +537,8 @@ def reproduce(out: Path, quick: bool = False, echo=print, workers: int = 0) -> d
         "table_convergence": slow,
         "results": metrics,
     }
+    if s3 is not None:
+        blob["section3"] = {"claims": s3["claims"], "results": s3["results"]}
     (out / "metrics.json").write_text(json.dumps(blob, indent=2, allow_nan=True) + "\n")
     return blob
 
@@ -523,9 +546,12 @@ def reproduce(out: Path, quick: bool = False, echo=print, workers: int = 0) -> d
 def cmd_reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out)
     echo = (lambda *a: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
-    blob = reproduce(out, quick=args.quick, echo=echo, workers=args.workers)
+    blob = reproduce(out, quick=args.quick, echo=echo, workers=args.workers, section=args.section)
     text = (out / "report.md").read_text()
-    print(text.split("## Conceptual")[0].strip())
+    head = text.split("## Conceptual")[0].strip()
+    if "## Section 3" in text and "## Section 3" not in head:
+        head += "\n\n" + text[text.index("## Section 3") :].split("### Results")[0].strip()
+    print(head)
     print(f"\nreport: {out / 'report.md'}")
     return 0 if blob else 1
 
@@ -572,7 +598,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def add_parsers(sub) -> None:
-    r = sub.add_parser("reproduce", help="run every law in every condition; write a report")
+    r = sub.add_parser(
+        "reproduce", help="the paper's section-3 and section-4 claims: run, judge, report"
+    )
     r.add_argument("--out", default="out/reproduce", help="report directory")
     r.add_argument("--quick", action="store_true", help="8 s runs (for CI)")
     r.add_argument(
@@ -581,6 +609,13 @@ def add_parsers(sub) -> None:
         default=0,
         help="run on a Dask LocalCluster of N worker processes, as sweeps do (default 0: "
         "here, in order; the cluster's start costs more than the 40 short runs save)",
+    )
+    r.add_argument(
+        "--section",
+        choices=("3", "4", "all"),
+        default="all",
+        help="3: the model-reference laws on the electric arm; 4: the sampled-data laws on "
+        "the hydraulic arm; all (default): both",
     )
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=cmd_reproduce)

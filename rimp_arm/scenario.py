@@ -428,6 +428,14 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
     problems = validate_params(cls, law_params, njoint=3)
     if problems:
         raise ScenarioError(f"{where}: [controller].{problems[0]}")
+    model = data["scenario"]["model"]
+    if cls.needs_model and not PLANTS[model].torque_driven:
+        allowed = ", ".join(f'"{n}"' for n, p in PLANTS.items() if p.torque_driven)
+        raise ScenarioError(
+            f"{where}: [controller].name: {ctrl['name']} is a centralised baseline that needs "
+            f"a torque-driven arm with a rigid-body model; model = {model!r} is not one; "
+            f"allowed: model = {allowed}"
+        )
     if ctrl["period"] is None:
         ctrl["period"] = cls.default_period
     _check_multiple(where, "[controller].period", ctrl["period"], timestep)

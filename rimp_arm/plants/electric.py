@@ -42,6 +42,7 @@ class ElectricArm(Plant):
     command = ("motor_torque", "commanded motor torque, normalised to the peak torque")
     force_doc = "mjData.actuator_force (motor torque at the motor shaft, N m)"
     joint_states_schema = "rimp.ElectricJointStates"
+    torque_driven = True
 
     @classmethod
     def check(cls, data: Mapping[str, Any], where: str) -> None:

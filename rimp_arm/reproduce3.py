@@ -1,0 +1,281 @@
+"""`rimp-arm reproduce --section 3`: the paper's section-3 claims (model-reference laws on
+the d-c motor arm of model (4)) in one command, each with numbers, held or not.
+
+The figure of merit of section 3 is the model-following error e = y - psi (y the output of
+the reference model (7) inside the law), in encoder counts of the motor-shaft encoders;
+r - psi and the tool path are given too, since (7) lags r by design.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rimp_arm.runner import RunResult, load_for_run, run_scenario
+
+JOINTS = ("waist", "shoulder", "elbow")
+#: the laws of sections 2-3 and the baselines, (label, controller, parameters)
+LAWS3: list[tuple[str, str, dict[str, Any]]] = [
+    ("(6) fixed gains", "pd_fixed", {}),
+    ("(12)-(13) Dubowsky", "mrac_dubowsky", {}),
+    ("(16)+(19) sensitivity", "mrac_sensitivity", {}),
+    ("(20) Lyapunov", "mrac_lyapunov", {}),
+    ("(21) SPR", "mrac_spr", {}),
+    ("(6)+integral, (21)", "mrac_spr_integral", {}),
+    ("PD + gravity", "pd_gravity", {}),
+    ("computed torque", "computed_torque", {}),
+]
+PATHS3 = {
+    "painting line": "electric_painting_line",
+    "welding circle": "electric_welding_circle",
+    "pick-up 4 kg": "electric_payload_pickup",
+    "drop 4 kg": "electric_payload_drop",
+}
+#: a non-SPR h for (21): h0/h1 = 500 1/s > b/a = 40 1/s
+NON_SPR = {"h0": 50.0, "h1": 0.1, "allow_non_spr": True}
+
+
+def _run(scenario: str, law: str, params: Mapping[str, Any]) -> RunResult:
+    over = {f"controller.{k}": v for k, v in params.items()}
+    return run_scenario(load_for_run(scenario, over, law))
+
+
+def model_error(r: RunResult) -> np.ndarray | None:
+    """e = y - psi at the sampling instants (LSB), (K, 3), or None without a model."""
+    if "y" not in r.internals:
+        return None
+    return (r.internals["y"][0] - r.psi[0]) / r.metrics["lsb_rad"]
+
+
+def _rms(x: np.ndarray, axis=0) -> np.ndarray:
+    return np.sqrt(np.mean(x**2, axis=axis)) if x.size else np.full(3, np.nan)
+
+
+def _window(r: RunResult, a: float, b: float) -> np.ndarray:
+    return (r.t > a) & (r.t <= b)
+
+
+def _f3(v, f=".0f") -> str:
+    return " / ".join("n/a" if x != x else format(x, f) for x in v)
+
+
+def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the section-3 experiments; returns {lines (report markdown), claims, figures
+    (name -> data for plots), results}."""
+    claims: list[dict[str, Any]] = []
+    results: dict[str, Any] = {}
+
+    # (a) J constant: the waist alone moves; (21) with an SPR h and with a non-SPR h
+    spr = _run("electric_waist_swing", "mrac_spr", {})
+    bad = _run("electric_waist_swing", "mrac_spr", NON_SPR)
+    early, late = (1.0, 3.0), (4.0, 6.0)
+    ea = {k: _rms(model_error(r)[_window(r, *early), 0]) for k, r in (("spr", spr), ("bad", bad))}
+    la = {k: _rms(model_error(r)[_window(r, *late), 0]) for k, r in (("spr", spr), ("bad", bad))}
+    diverged_bad = bad.metrics["diverged"] or bad.metrics["lost_tracking"]
+    holds_a = la["spr"] <= 0.5 * ea["spr"] and (diverged_bad or la["bad"] >= 2.0 * la["spr"])
+    claims.append(
+        {
+            "claim": "(a) with J constant (the waist alone moving), (21) with an SPR h drives "
+            "xi -> 0, and with a non-SPR h it does not",
+            "holds": bool(holds_a),
+            "evidence": f"waist RMS e over {early[0]:g}-{early[1]:g} s -> {late[0]:g}-{late[1]:g}"
+            f" s: SPR h = [1, 0.1]: {ea['spr']:.1f} -> {la['spr']:.1f} LSB, K_p(end) = "
+            f"{spr.internals['kp'][0, -1, 0]:.3g}; non-SPR h = [50, 0.1] (h0/h1 = 500 > b/a = 40):"
+            f" {ea['bad']:.1f} -> {la['bad']:.1f} LSB, K_p(end) = "
+            f"{bad.internals['kp'][0, -1, 0]:.3g}"
+            + (", tracking lost or diverged" if diverged_bad else ""),
+        }
+    )
+    results["a"] = {"spr": spr.metrics, "non_spr": bad.metrics}
+    echo("  section 3 (a) done")
+
+    # (c) every law along the fast paths (b uses the pick-up runs)
+    keep = ("painting line", "pick-up 4 kg") if quick else tuple(PATHS3)
+    paths = {k: v for k, v in PATHS3.items() if k in keep}
+    runs: dict[str, dict[str, RunResult]] = {}
+    for cond, scn in paths.items():
+        runs[cond] = {}
+        for label, law, params in LAWS3:
+            runs[cond][label] = _run(scn, law, params)
+        echo(f"  section 3 {cond} done")
+
+    # (b) sudden heavy pick-up: recovery of model following, (12)-(13) against (16)+(19)
+    pick = runs["pick-up 4 kg"]
+    t_pick = 2.0
+    rec: dict[str, np.ndarray] = {}
+    for label in ("(12)-(13) Dubowsky", "(16)+(19) sensitivity", "(6) fixed gains"):
+        r = pick[label]
+        rec[label] = _rms(model_error(r)[_window(r, t_pick, t_pick + 1.0)])
+    dub, sens = rec["(12)-(13) Dubowsky"], rec["(16)+(19) sensitivity"]
+    worse = [j for j in range(3) if dub[j] > sens[j]]
+    claims.append(
+        {
+            "claim": "(b) after a sudden heavy pick-up, (12)-(13) (sensitivities blind to "
+            "psi) recovers tracking of the reference model more slowly than (16)+(19)",
+            "holds": len(worse) >= 2,
+            "evidence": "RMS e in the 1 s after the 4 kg grip (waist / shoulder / elbow): "
+            f"(12)-(13) {_f3(dub, '.1f')}; (16)+(19) {_f3(sens, '.1f')}; fixed (6) "
+            f"{_f3(rec['(6) fixed gains'], '.1f')} LSB; (12)-(13) worse on "
+            f"{len(worse)} of 3 joints",
+        }
+    )
+
+    # (c) J(t) varying: adaptive laws against fixed (6) and computed torque
+    table = []
+    better, total = {}, {}
+    for cond, by_law in runs.items():
+        fixed_e = _rms(model_error(by_law["(6) fixed gains"])[by_law["(6) fixed gains"].t > 1.0])
+        for label, _, _ in LAWS3:
+            r = by_law[label]
+            e = model_error(r)
+            erms = _rms(e[r.t > 1.0]) if e is not None else np.full(3, np.nan)
+            m = r.metrics
+            rp = [m["joints"][j]["rms_error_lsb"] for j in JOINTS]
+            bad_run = m["diverged"] or m["lost_tracking"]
+            table.append(
+                f"| {cond} | {label} | {_f3(erms)} | {_f3(rp)} | {m['tool_path_rms_mm']:.2f} | "
+                f"{_f3([m['joints'][j]['saturation_fraction'] * 100 for j in JOINTS], '.1f')} | "
+                f"{'lost/diverged' if bad_run else 'ok'} |"
+            )
+            if label.startswith("(1") or label.startswith("(2") or "integral" in label:
+                better[label] = better.get(label, 0) + int(np.sum(erms < fixed_e))
+                total[label] = total.get(label, 0) + 3
+    ct_tool = np.mean([by["computed torque"].metrics["tool_path_rms_mm"] for by in runs.values()])
+    best = {
+        label: np.mean([by[label].metrics["tool_path_rms_mm"] for by in runs.values()])
+        for label in better
+    }
+    claims.append(
+        {
+            "claim": "(c) along fast paths with J(t) varying, the adaptive laws follow the "
+            "reference model better than law (6) with fixed gains",
+            "holds": all(better[k] > total[k] / 2 for k in better),
+            "evidence": "joints x paths where RMS e beats fixed (6): "
+            + "; ".join(f"{k} {better[k]}/{total[k]}" for k in better),
+        }
+    )
+    claims.append(
+        {
+            "claim": "(c') a decentralised adaptive law tracks the path as well as the "
+            "centralised computed torque with the nominal model",
+            "holds": bool(min(best.values()) <= 1.5 * ct_tool),
+            "evidence": f"mean tool path RMS: computed torque {ct_tool:.2f} mm; "
+            + "; ".join(f"{k} {v:.2f} mm" for k, v in best.items()),
+        }
+    )
+
+    # (d) each plant its own laws
+    hyd4 = _run("painting_line", "mrac_spr", {})
+    ele4 = _run("electric_painting_line", "sampled_proportional", {})
+    sec4 = _run("painting_line", "sampled_proportional", {})
+    ele3 = runs["painting line"]["(21) SPR"]
+
+    def brief(r: RunResult) -> str:
+        m = r.metrics
+        flag = " (tracking lost or diverged)" if m["diverged"] or m["lost_tracking"] else ""
+        return (
+            f"RMS r - psi {_f3([m['joints'][j]['rms_error_lsb'] for j in JOINTS])} LSB, "
+            f"tool {m['tool_path_rms_mm']:.1f} mm{flag}"
+        )
+
+    claims.append(
+        {
+            "claim": "(d) each plant needs its own laws: model-(4) law (21) on the hydraulic "
+            "arm and section-4 law (ii) on the electric arm do worse than the plant's own",
+            "holds": bool(
+                hyd4.metrics["tool_path_rms_mm"] > sec4.metrics["tool_path_rms_mm"]
+                and ele4.metrics["tool_path_rms_mm"] > ele3.metrics["tool_path_rms_mm"]
+            ),
+            "evidence": f"hydraulic painting_line: (ii) at 50 ms {brief(sec4)}; (21) at 1 ms "
+            f"{brief(hyd4)}. electric_painting_line: (21) at 1 ms {brief(ele3)}; (ii) at 50 ms "
+            f"{brief(ele4)}",
+        }
+    )
+    echo("  section 3 (d) done")
+
+    lines = [
+        "## Section 3: model-reference laws on the d-c motor arm",
+        "",
+        "Plant: `models/electric_arm` (PUMA 560 joints 1-3, d-c motors in current mode, "
+        "model README), laws at the physics rate (1 ms); encoders on the motor shafts, 10 bit "
+        "(1 LSB = 6.1 mrad of the motor, 0.06-0.11 mrad of the joint). e = y - psi is the "
+        "model-following error (y: reference model (7), a = 0.0025 s^2, b = 0.1 s); r - psi "
+        "includes the lag of (7) behind r. Values after the first second; joints waist / "
+        "shoulder / elbow. Gravity and Coulomb friction are in the plant, not in model (4).",
+        "",
+        "### Claims",
+        "",
+    ]
+    for c in claims:
+        lines += [
+            f"- **{'HOLDS' if c['holds'] else 'DOES NOT HOLD'}**: {c['claim']}.",
+            f"  {c['evidence']}.",
+        ]
+    lines += [
+        "",
+        "### Results",
+        "",
+        "| path | law | RMS e = y - psi (LSB) | RMS r - psi (LSB) | tool path RMS (mm) | "
+        "saturated (%) | run |",
+        "|---|---|---|---|---|---|---|",
+        *table,
+        "",
+    ]
+    results["c"] = {
+        cond: {label: r.metrics for label, r in by.items()} for cond, by in runs.items()
+    }
+    results["d"] = {
+        "hydraulic_mrac_spr": hyd4.metrics,
+        "electric_sampled_proportional": ele4.metrics,
+    }
+    return {
+        "lines": lines,
+        "claims": claims,
+        "results": results,
+        "plot_runs": {"a": {"SPR h": spr, "non-SPR h": bad}, "pick": pick},
+    }
+
+
+def plots3(out: Path, s3: Mapping[str, Any]) -> list[str]:
+    """e = y - psi and the gains K_p of the section-3 runs (PNG)."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    sets = {
+        "section3_pickup": (s3["plot_runs"]["pick"], [2.0]),
+        "section3_waist_spr": (s3["plot_runs"]["a"], []),
+    }
+    for name, (by_law, events) in sets.items():
+        fig, axes = plt.subplots(4, 1, figsize=(11, 11), sharex=True, layout="constrained")
+        for label, r in by_law.items():
+            e = model_error(r)
+            if e is None:
+                continue
+            for j, joint in enumerate(JOINTS):
+                axes[j].plot(r.t, e[:, j], lw=0.8, label=label)
+                axes[j].set_ylabel(f"{joint} e = y - psi (LSB)")
+            kp = r.internals["kp"][0]
+            for j, joint in enumerate(JOINTS):
+                axes[3].plot(r.t, kp[:, j] / kp[0, j], lw=0.8, label=f"{label} {joint}")
+        axes[3].set_ylabel("K_p / K_p(0) (-)")
+        axes[3].set_yscale("log")
+        axes[3].set_xlabel("time (s)")
+        for ax in axes:
+            for t in events:
+                ax.axvline(t, color="k", ls="--", lw=0.8)
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=5, fontsize=8)
+        axes[3].legend(loc="upper left", fontsize=6, ncol=3, framealpha=0.6)
+        fig.suptitle(f"{name}: model-following error and gains")
+        fig.savefig(out / f"{name}.png", dpi=110)
+        plt.close(fig)
+        files.append(f"{name}.png")
+    return files
