@@ -434,6 +434,7 @@ class MracSPRIntegral(MracSPR):
             numerically, `is_spr`)."""
 
     name = "mrac_spr_integral"
+    state_units = {"y": "rad", "kp": "1/rad", "kv": "s/rad", "ki": "1/(rad s)"}
     params = {
         **MracSPR.params,
         "a_i": Param(5.0, "a_i of the integral reference model (1/s); needs a_i < b/a"),

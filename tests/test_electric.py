@@ -130,3 +130,32 @@ def test_list_shows_the_electric_model_and_the_laws():
     for law in SECTION3:
         assert law in p.stdout
     assert set(SECTION3) <= set(REGISTRY)
+
+
+def test_logs_of_the_electric_arm(tmp_path):
+    """MCAP, Rerun and the PNG for a plant without act channels and a 1 ms law: the
+    controller message carries the motor-torque command (one value per 1 ms interval) and
+    the law's y; joint states every physics step."""
+    from mcap.reader import make_reader
+
+    from rimp_arm.logs import protopack
+    from rimp_arm.logs.mcap_sink import McapSink
+    from rimp_arm.logs.plot import PlotSink
+    from rimp_arm.logs.rerun_sink import RerunSink
+
+    scn = load_for_run("electric_payload_pickup", {"scenario.duration": 2.2}, "mrac_spr")
+    paths = {k: tmp_path / f"e.{k}" for k in ("mcap", "rrd", "png")}
+    res = run_scenario(
+        scn, [McapSink(paths["mcap"]), RerunSink(path=paths["rrd"]), PlotSink(paths["png"])]
+    )
+    assert all(p.stat().st_size > 1000 for p in paths.values())
+    with open(paths["mcap"], "rb") as f:
+        msgs: dict[str, list] = {}
+        for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+            msgs.setdefault(channel.topic, []).append((schema, message))
+    assert len(msgs["/arm/joint_states"]) == 2201  # t = 0 and every step after it
+    schema, m = msgs["/controller"][100]
+    cs = protopack.message_class(schema.data, schema.name).FromString(m.data)
+    assert [len(j.motor_torque) for j in cs.joints] == [1, 1, 1]
+    np.testing.assert_allclose([j.y for j in cs.joints], res.internals["y"][0, 100])
+    assert [e for e in msgs["/events"]]  # the pick-up at 2 s

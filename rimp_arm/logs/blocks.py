@@ -205,3 +205,13 @@ def describe_event(event: Mapping[str, Any], step: int, run: Any, sim: int) -> s
 def check_sim_index(sim: int, nsim: int) -> None:
     if not 0 <= sim < nsim:
         raise ValueError(f"logged simulation {sim} is not in the batch (nsim = {nsim})")
+
+
+def internal_names(run: Any) -> list[str]:
+    """The law's internal state keys (logged per joint): from its state, or, for a
+    continuous-time law that has none before its first step, from its `state_units`."""
+    try:
+        names = list(run.controller.state())
+    except Exception:  # a law whose state needs a first step
+        names = []
+    return names or list(getattr(run.controller, "state_units", {}))

@@ -66,6 +66,7 @@ from rimp_arm.logs.blocks import (
     StepBuffer,
     check_sim_index,
     describe_event,
+    internal_names,
     take_sample,
 )
 from rimp_arm.logs.mcap_writer import BlockWriter, message_dtype
@@ -267,7 +268,7 @@ class McapSink:
         self._tf = channel("/tf", FrameTransforms.get_schema(), "protobuf")
         self._scene = channel("/arm/scene", SceneUpdate.get_schema(), "protobuf")
         self._internals = self._internal_names(run)
-        ctrl_schema, _ = protopack.controller_schema(self._internals)
+        ctrl_schema, _ = protopack.controller_schema(self._internals, run.plant.command[0])
         self._ctrl_layout = protopack.controller_layout(
             arm.joints, run.nstep_interval, [protopack.proto_name(k) for k in self._internals]
         )
@@ -349,7 +350,8 @@ class McapSink:
             values[f"reference{j}"] = ref[:, j]
             values[f"encoder{j}"] = psi[:, j]
             values[f"error_lsb{j}"] = err[:, j]
-            values[f"valve_current{j}"] = prof[:, :, j]
+            # one physics step per interval (a 1 ms law): a scalar slot
+            values[f"valve_current{j}"] = prof[:, :, j] if prof.shape[1] > 1 else prof[:, 0, j]
             for key, v in inner.items():
                 values[f"{protopack.proto_name(key)}{j}"] = v[:, j]
         layout = self._ctrl_layout
@@ -391,10 +393,7 @@ class McapSink:
     # --- writing ------------------------------------------------------------------------
 
     def _internal_names(self, run: Any) -> list[str]:
-        try:
-            return list(run.controller.state())
-        except Exception:  # a law whose state needs a first step: no internals logged
-            return []
+        return internal_names(run)
 
     def _metadata(self, run: Any) -> dict[str, str]:
         scn = run.scenario

@@ -102,7 +102,7 @@ class PlotSink:
         internals = {k: np.asarray(v).reshape(-1, len(joints)) for k, v in self._internals.items()}
         pt = np.asarray(self._p_t)
         nch = len(self._chan)
-        p = np.asarray(self._p).reshape(-1, 3 * nch, len(joints))
+        p = np.asarray(self._p).reshape(len(self._p), 3 * nch, len(joints))
         t_end = max([*t, *pt, 0.0]) or 1.0
 
         ref = np.asarray(self._ref).reshape(-1, len(joints))

@@ -303,7 +303,8 @@ def proto_name(key: str) -> str:
 def controller_layout(joints: Sequence[str], nstep: int, internals: Sequence[str]) -> Layout:
     """rimp.ControllerSample (see controller_schema) for a fixed profile length; slots
     "k", "t", "sec", "nsec", and per joint j "reference{j}", "encoder{j}",
-    "error_lsb{j}", "valve_current{j}" (nstep values), "{internal}{j}"."""
+    "error_lsb{j}", "valve_current{j}" (the command profile, nstep values: (n, nstep), or
+    (n,) when nstep = 1), "{internal}{j}"."""
     parts: list[Part] = [*timestamp(1), *uvarint5(2, "k"), *double(3, "t")]
     for j, name in enumerate(joints):
         body: list[Part] = [*string(1, name)]
@@ -316,20 +317,23 @@ def controller_layout(joints: Sequence[str], nstep: int, internals: Sequence[str
     return Layout(parts)
 
 
-def controller_schema(internals: Sequence[str]) -> tuple[bytes, Any]:
-    return _controller_schema(tuple(internals))
+def controller_schema(
+    internals: Sequence[str], command: str = "valve_current"
+) -> tuple[bytes, Any]:
+    return _controller_schema(tuple(internals), command)
 
 
 @functools.cache
-def _controller_schema(internals: tuple[str, ...]) -> tuple[bytes, Any]:
+def _controller_schema(internals: tuple[str, ...], command: str) -> tuple[bytes, Any]:
     """rimp.ControllerSample for a law with these state keys (one double field each in
     rimp.ControllerJoint, numbered from 16): the serialised FileDescriptorSet and the
     message class.
 
     ControllerSample: timestamp; k (sampling instant index); t (s); joints (repeated).
     ControllerJoint: name; reference r(t_k) (rad); encoder psi(t_k) (rad); error_lsb
-    (r - psi in encoder LSBs); valve_current (the interval's profile, one value per physics
-    step after t_k); then the internals (e.g. kp)."""
+    (r - psi in encoder LSBs); `command` (the plant's command, e.g. valve_current: the
+    interval's profile, one value per physics step after t_k); then the internals (e.g.
+    kp)."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
     fds, f = _proto_file("rimp/ControllerSample.proto")
@@ -338,7 +342,7 @@ def _controller_schema(internals: tuple[str, ...]) -> tuple[bytes, Any]:
     joint.field.add(name="name", number=1, type=T.TYPE_STRING, label=T.LABEL_OPTIONAL)
     for k, name in enumerate(("reference", "encoder", "error_lsb")):
         joint.field.add(name=name, number=2 + k, type=T.TYPE_DOUBLE, label=T.LABEL_OPTIONAL)
-    joint.field.add(name="valve_current", number=5, type=T.TYPE_DOUBLE, label=T.LABEL_REPEATED)
+    joint.field.add(name=command, number=5, type=T.TYPE_DOUBLE, label=T.LABEL_REPEATED)
     for k, key in enumerate(internals):
         joint.field.add(
             name=proto_name(key),

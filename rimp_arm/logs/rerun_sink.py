@@ -43,6 +43,7 @@ from rimp_arm.logs.blocks import (
     StepBuffer,
     check_sim_index,
     describe_event,
+    internal_names,
     initial_data,
     take_sample,
 )
@@ -322,10 +323,7 @@ class RerunSink:
     # --- writing ------------------------------------------------------------------------
 
     def _internal_names(self, run: Any) -> list[str]:
-        try:
-            return list(run.controller.state())
-        except Exception:
-            return []
+        return internal_names(run)
 
     def _log_static(self, run: Any) -> None:
         rec, arm = self.rec, self.arm
