@@ -43,8 +43,8 @@ from rimp_arm.logs.blocks import (
     StepBuffer,
     check_sim_index,
     describe_event,
-    internal_names,
     initial_data,
+    internal_names,
     take_sample,
 )
 
