@@ -36,6 +36,7 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.polynomial import polynomial as P
 
 from .base import ContinuousController, Param
 
@@ -44,7 +45,7 @@ A_DEFAULT_S2 = 1.0 / 20.0**2
 B_DEFAULT_S = 2.0 / 20.0
 #: J_i / peak torque at `home` with the rated 2.5 kg payload ((normalised) s^2/rad): the
 #: electric arm's model README, "Rotor-side inertia"; K(0) = J phi_0 matches model (7)
-J_NOMINAL = (1.77e-3, 6.44e-4, 6.36e-4)
+J_NOMINAL = (1.78e-3, 6.50e-4, 6.36e-4)
 
 
 def _kp0() -> list[float]:
@@ -82,29 +83,37 @@ def is_spr(num: np.ndarray, den: np.ndarray) -> bool:
     """Whether G(s) = num(s)/den(s) (coefficients, highest power first) is strictly
     positive real: den Hurwitz, Re G(jw) > 0 for every real w, and for relative degree 1
     lim_{w->inf} w^2 Re G(jw) > 0 (Ioannou & Sun 1996, Lemma 3.5.4)."""
-    num, den = np.trim_zeros(np.asarray(num, float), "f"), np.asarray(den, float)
-    if num.size == 0 or np.any(np.roots(den).real >= 0.0):
+    num = np.trim_zeros(np.asarray(num, float), "f")
+    den = np.trim_zeros(np.asarray(den, float), "f")
+    if num.size == 0 or den.size == 0:
         return False
-    rel = len(den) - len(num)
+    if den.size > 1 and np.any(np.roots(den).real >= 0.0):
+        return False
+    n, rel = len(den) - 1, len(den) - len(num)
     if rel not in (0, 1) or num[0] / den[0] <= 0.0:
         return False
 
-    # Re G(jw) |den(jw)|^2 = Re[num(jw) den(-jw)], a polynomial in x = w^2 >= 0
-    def at(poly: np.ndarray, sign: float) -> np.poly1d:  # poly(s) at s = sign * j w, in w
-        c = np.poly1d([0.0])
-        for k, coef in enumerate(poly[::-1]):
-            c = c + np.poly1d([coef * (sign * 1j) ** k] + [0.0] * k)
-        return c
+    def at_jw(poly: np.ndarray, sign: float) -> np.ndarray:  # poly(sign j w), low to high in w
+        return np.array([c * (sign * 1j) ** k for k, c in enumerate(poly[::-1])])
 
-    re = np.poly1d(np.real((at(num, 1.0) * at(den, -1.0)).coeffs))
-    even = re.coeffs[::-1][::2]  # coefficients of w^0, w^2, w^4, ... (odd ones vanish)
-    px = np.poly1d(even[::-1])
-    if px(0.0) <= 0.0 or px.coeffs[0] <= 0.0:
+    # Re G(jw) |den(jw)|^2 = Re[num(jw) den(-jw)] = p(x), x = w^2 (its odd powers vanish)
+    prod = P.polymul(at_jw(num, 1.0), at_jw(den, -1.0)).real
+    k = n - rel  # the degree p must have: w^2 Re G -> p_k > 0 (rel 1), Re G(j inf) > 0 (rel 0)
+    px = np.zeros(k + 1)
+    even = prod[::2][: k + 1]
+    px[: len(even)] = even
+    scale = np.abs(px).max()
+    if px[0] <= 1e-12 * scale or px[k] <= 1e-12 * scale:
         return False
-    roots = px.roots
-    return not np.any(
-        (np.abs(roots.imag) < 1e-12 * max(1.0, np.abs(roots).max())) & (roots.real >= 0)
-    )
+    # p > 0 on x >= 0: p(0) > 0, p_k > 0 and p > 0 at every real critical point x >= 0 (a
+    # root where p only touches 0 is a critical point, found reliably unlike a double root)
+    if k >= 2:
+        for xc in P.polyroots(P.polyder(px)):
+            if abs(xc.imag) <= 1e-6 * (1.0 + abs(xc)) and xc.real >= 0.0:
+                x = xc.real
+                if P.polyval(x, px) <= 1e-12 * P.polyval(x, np.abs(px)):
+                    return False
+    return True
 
 
 class ModelReferenceLaw(ContinuousController):

@@ -87,7 +87,10 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
             f"{spr.internals['kp'][0, -1, 0]:.3g}; non-SPR h = [50, 0.1] (h0/h1 = 500 > b/a = 40):"
             f" {ea['bad']:.1f} -> {la['bad']:.1f} LSB, K_p(end) = "
             f"{bad.internals['kp'][0, -1, 0]:.3g}"
-            + (", tracking lost or diverged" if diverged_bad else ""),
+            + (", tracking lost or diverged" if diverged_bad else "")
+            + ". The waist's Coulomb friction (0.46 of the peak torque, model README) is "
+            "outside model (4), so xi cannot reach 0 in the testbed; on model (4) itself "
+            "(no friction, no gravity) it does (tests/test_mrac.py)",
         }
     )
     results["a"] = {"spr": spr.metrics, "non_spr": bad.metrics}
@@ -112,6 +115,14 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         rec[label] = _rms(model_error(r)[_window(r, t_pick, t_pick + 1.0)])
     dub, sens = rec["(12)-(13) Dubowsky"], rec["(16)+(19) sensitivity"]
     worse = [j for j in range(3) if dub[j] > sens[j]]
+    # (12)-(13) adapts little at its default q0; ten times faster adaptation:
+    fast = _run("electric_payload_pickup", "mrac_dubowsky", {"q0": 0.03, "q1": 0.003})
+    fm = fast.metrics
+    fast_note = (
+        "tracking lost or diverged: " + fm["problems"][0]
+        if fm["diverged"] or fm["lost_tracking"]
+        else f"RMS e {_f3(_rms(model_error(fast)[_window(fast, t_pick, t_pick + 1.0)]), '.1f')} LSB"
+    )
     claims.append(
         {
             "claim": "(b) after a sudden heavy pick-up, (12)-(13) (sensitivities blind to "
@@ -120,7 +131,8 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
             "evidence": "RMS e in the 1 s after the 4 kg grip (waist / shoulder / elbow): "
             f"(12)-(13) {_f3(dub, '.1f')}; (16)+(19) {_f3(sens, '.1f')}; fixed (6) "
             f"{_f3(rec['(6) fixed gains'], '.1f')} LSB; (12)-(13) worse on "
-            f"{len(worse)} of 3 joints",
+            f"{len(worse)} of 3 joints. (12)-(13) adapts little at its default q0 = 0.003; "
+            f"with q0 = 0.03, q1 = 0.003: {fast_note}",
         }
     )
 
@@ -192,7 +204,9 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
             ),
             "evidence": f"hydraulic painting_line: (ii) at 50 ms {brief(sec4)}; (21) at 1 ms "
             f"{brief(hyd4)}. electric_painting_line: (21) at 1 ms {brief(ele3)}; (ii) at 50 ms "
-            f"{brief(ele4)}",
+            f"{brief(ele4)}. (21) follows its reference model (7), which lags r by about "
+            "b dr/dt by design; (ii) aims at r(t + dt) itself, and on the current-driven "
+            "arm its deadbeat gain K_p/dt acts as a stiff proportional gain",
         }
     )
     echo("  section 3 (d) done")

@@ -159,3 +159,18 @@ def test_logs_of_the_electric_arm(tmp_path):
     assert [len(j.motor_torque) for j in cs.joints] == [1, 1, 1]
     np.testing.assert_allclose([j.y for j in cs.joints], res.internals["y"][0, 100])
     assert [e for e in msgs["/events"]]  # the pick-up at 2 s
+
+
+def test_nominal_inertias_of_the_laws_are_the_models():
+    """The laws' K(0) = J_nominal phi_0 uses J_i = M_ii / G_i^2 over the peak torque at
+    `home` with the rated payload, as the model gives it (model README)."""
+    from rimp_arm.controllers.mrac import J_NOMINAL
+
+    m = rimp_arm.model.rigid_payload_model(rimp_arm.model.ELECTRIC_RATED_PAYLOAD_KG)
+    d = mujoco.MjData(m)
+    d.qpos[:] = rimp_arm.model.HOME_QPOS
+    mujoco.mj_forward(m, d)
+    full = np.zeros((3, 3))
+    mujoco.mj_fullM(m, d, full)
+    j = np.diag(full) / m.actuator_gear[:, 0] ** 2 / m.actuator_ctrlrange[:, 1]
+    np.testing.assert_allclose(J_NOMINAL, j, rtol=5e-3)

@@ -49,8 +49,9 @@
           <geom name="upper_arm_visual" class="visual" type="capsule" size="0.06" fromto="0 0 0 0.4318 0 0"/>
           <geom name="upper_arm_collision" class="collision_above_floor" type="capsule" size="0.06" fromto="0 0 0 0.4318 0 0"/>
           <body name="forearm" pos="0.4318 0 0">
-            <!-- link 3: 4.8 kg, centre of mass 0.070 m along the forearm -->
-            <inertial pos="0.070 0.0141 -0.0203" mass="4.8" diaginertia="0.020 0.086 0.066"/>
+            <!-- link 3: 4.8 kg, centre of mass 0.070 m along the forearm (on its line: the PUMA's
+                 -0.0203 m offset cancels the dropped a3), inertias of RTB puma560 -->
+            <inertial pos="0.070 0.0141 0" mass="4.8" diaginertia="0.020 0.086 0.066"/>
             <joint name="elbow" axis="0 -1 0" range="-2.5 0.7" frictionloss="6.36"/>
             <geom name="forearm_visual" class="visual" type="capsule" size="0.04" fromto="0 0 0 0.4318 0 0"/>
             <geom name="forearm_collision" class="collision" type="capsule" size="0.04" fromto="0 0 0 0.4318 0 0"/>
