@@ -76,21 +76,31 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
     ea = {k: _rms(model_error(r)[_window(r, *early), 0]) for k, r in (("spr", spr), ("bad", bad))}
     la = {k: _rms(model_error(r)[_window(r, *late), 0]) for k, r in (("spr", spr), ("bad", bad))}
     diverged_bad = bad.metrics["diverged"] or bad.metrics["lost_tracking"]
-    holds_a = la["spr"] <= 0.5 * ea["spr"] and (diverged_bad or la["bad"] >= 2.0 * la["spr"])
+    spr_note = (
+        f"waist RMS e over {early[0]:g}-{early[1]:g} s -> {late[0]:g}-{late[1]:g} s with the SPR "
+        f"h = [1, 0.1]: {ea['spr']:.1f} -> {la['spr']:.1f} LSB, K_p(end) = "
+        f"{spr.internals['kp'][0, -1, 0]:.3g}"
+    )
     claims.append(
         {
-            "claim": "(a) with J constant (the waist alone moving), (21) with an SPR h drives "
-            "xi -> 0, and with a non-SPR h it does not",
-            "holds": bool(holds_a),
-            "evidence": f"waist RMS e over {early[0]:g}-{early[1]:g} s -> {late[0]:g}-{late[1]:g}"
-            f" s: SPR h = [1, 0.1]: {ea['spr']:.1f} -> {la['spr']:.1f} LSB, K_p(end) = "
-            f"{spr.internals['kp'][0, -1, 0]:.3g}; non-SPR h = [50, 0.1] (h0/h1 = 500 > b/a = 40):"
-            f" {ea['bad']:.1f} -> {la['bad']:.1f} LSB, K_p(end) = "
+            "claim": "(a1) with J constant (the waist alone moving), (21) with an SPR h drives "
+            "xi -> 0",
+            "holds": bool(la["spr"] <= 0.5 * ea["spr"]),
+            "evidence": spr_note + ". The error stays small and bounded but does not decay: "
+            "the waist's Coulomb friction (0.46 of the peak torque, model README) is outside "
+            "model (4). On model (4) itself (no friction, no gravity) it decays by a factor "
+            "of about 45 in 20 s (tests/test_mrac.py)",
+        }
+    )
+    claims.append(
+        {
+            "claim": "(a2) with a non-SPR h, (21) does not drive xi -> 0",
+            "holds": bool(diverged_bad or la["bad"] >= 2.0 * la["spr"]),
+            "evidence": f"h = [50, 0.1] (h0/h1 = 500 > b/a = 40, allow_non_spr): waist RMS e "
+            f"{ea['bad']:.1f} -> {la['bad']:.1f} LSB over the same windows, K_p(end) = "
             f"{bad.internals['kp'][0, -1, 0]:.3g}"
             + (", tracking lost or diverged" if diverged_bad else "")
-            + ". The waist's Coulomb friction (0.46 of the peak torque, model README) is "
-            "outside model (4), so xi cannot reach 0 in the testbed; on model (4) itself "
-            "(no friction, no gravity) it does (tests/test_mrac.py)",
+            + f"; {spr_note}",
         }
     )
     results["a"] = {"spr": spr.metrics, "non_spr": bad.metrics}
@@ -194,19 +204,27 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
             f"tool {m['tool_path_rms_mm']:.1f} mm{flag}"
         )
 
+    lag_note = (
+        "(21) follows its reference model (7), which lags r by about b dr/dt by design; (ii) "
+        "aims at r(t + dt) itself"
+    )
     claims.append(
         {
-            "claim": "(d) each plant needs its own laws: model-(4) law (21) on the hydraulic "
-            "arm and section-4 law (ii) on the electric arm do worse than the plant's own",
-            "holds": bool(
-                hyd4.metrics["tool_path_rms_mm"] > sec4.metrics["tool_path_rms_mm"]
-                and ele4.metrics["tool_path_rms_mm"] > ele3.metrics["tool_path_rms_mm"]
-            ),
+            "claim": "(d1) a model-(4) law does worse on the hydraulic arm than the section-4 "
+            "law made for it",
+            "holds": bool(hyd4.metrics["tool_path_rms_mm"] > sec4.metrics["tool_path_rms_mm"]),
             "evidence": f"hydraulic painting_line: (ii) at 50 ms {brief(sec4)}; (21) at 1 ms "
-            f"{brief(hyd4)}. electric_painting_line: (21) at 1 ms {brief(ele3)}; (ii) at 50 ms "
-            f"{brief(ele4)}. (21) follows its reference model (7), which lags r by about "
-            "b dr/dt by design; (ii) aims at r(t + dt) itself, and on the current-driven "
-            "arm its deadbeat gain K_p/dt acts as a stiff proportional gain",
+            f"{brief(hyd4)}. {lag_note}",
+        }
+    )
+    claims.append(
+        {
+            "claim": "(d2) a section-4 law does worse on the electric arm than the model-(4) "
+            "laws made for it",
+            "holds": bool(ele4.metrics["tool_path_rms_mm"] > ele3.metrics["tool_path_rms_mm"]),
+            "evidence": f"electric_painting_line: (21) at 1 ms {brief(ele3)}; (ii) at 50 ms "
+            f"{brief(ele4)}. {lag_note}; on the current-driven arm (ii)'s deadbeat gain K_p/dt "
+            "acts as a stiff proportional gain on the motor angle",
         }
     )
     echo("  section 3 (d) done")

@@ -706,3 +706,61 @@ def test_closed_loop_non_spr_h_misbehaves(closed_loop_spr):
     target = J_PLANT * np.array([1 / A_REF, B_REF / A_REF])
     assert np.all(np.abs(k[-1]) > 10 * target)
     assert _rms(e[-2000:]) > 10 * _rms(e_spr[-2000:])
+
+
+# --- robust modifications (Ioannou & Sun), off by default --------------------------------
+
+
+def _spr_law(**params):
+    law = REGISTRY["mrac_spr"](1e-3, 3, 2 * np.pi / 1024, **params)
+    law.reset(1)
+    return law
+
+
+def _state(law, psi, k, y_offset=0.0):
+    x = law.initial_state(psi, psi[..., None])
+    x[..., law.iy] += y_offset  # e = y - psi
+    x[..., law.ik : law.ik + 2] = k
+    return x
+
+
+def test_sigma_modification_pulls_the_gains_back_to_k0():
+    """With xi = 0 the rule (21) is silent: K' = -sigma (K - K(0)) only."""
+    psi = np.array([[0.1, -0.2, 0.3]])
+    k0 = np.stack([np.array(REGISTRY["mrac_spr"].params[n].default) for n in ("kp", "kv")], -1)
+    k0 = k0[None]  # (nsim, joint, 2)
+    k = k0 * 1.5
+    for sigma, expected in ((0.0, 0.0), (2.0, -2.0 * (k - k0))):
+        law = _spr_law(sigma=sigma)
+        law.observe(np.zeros((1, 3)))
+        dx = law.updfcn(0.0, _state(law, psi, k), psi, psi[..., None])
+        np.testing.assert_allclose(dx[..., law.ik : law.ik + 2], expected, rtol=1e-12)
+
+
+def test_dead_zone_stops_adaptation_inside_only():
+    psi = np.array([[0.1, -0.2, 0.3]])
+    ref = (psi + 0.05)[..., None]
+    k = np.full((1, 3, 2), 0.5)
+    for offset, moving in ((0.004, False), (0.02, True)):  # |e| below / above 0.01 rad
+        law = _spr_law(dead_zone=0.01)
+        law.observe(np.zeros((1, 3)))
+        dk = law.updfcn(0.0, _state(law, psi, k, offset), psi, ref)[..., law.ik : law.ik + 2]
+        free = _spr_law()
+        free.observe(np.zeros((1, 3)))
+        dk_free = free.updfcn(0.0, _state(free, psi, k, offset), psi, ref)[
+            ..., free.ik : free.ik + 2
+        ]
+        assert np.any(dk_free != 0.0)
+        np.testing.assert_array_equal(dk, dk_free if moving else 0.0)
+
+
+def test_projection_keeps_gains_in_their_interval():
+    law = _spr_law(kp_max=0.5, kv_max=0.02)
+    x = np.zeros((1, 3, law.nstate))
+    x[..., law.ik] = [0.7, -0.1, 0.3]
+    x[..., law.ik + 1] = [0.01, 0.05, -1.0]
+    out = law.project(x.copy())
+    np.testing.assert_array_equal(out[0, :, law.ik], [0.5, 0.0, 0.3])
+    np.testing.assert_array_equal(out[0, :, law.ik + 1], [0.01, 0.02, 0.0])
+    free = _spr_law()
+    np.testing.assert_array_equal(free.project(x.copy()), x)  # off by default

@@ -120,8 +120,25 @@ def test_reproduce_quick_writes_report(tmp_path):
     }
     assert len(blob["results"]["combined"]) == 8
     pngs = list(out.glob("*.png"))
-    assert len(pngs) == 5 and all(p.stat().st_size > 10_000 for p in pngs)
+    assert len(pngs) == 7 and all(p.stat().st_size > 10_000 for p in pngs)
     assert "within 1 LSB" in p.stdout
+    # section 3: the electric arm's claims, each judged, in the report and on stdout
+    s3 = blob["section3"]
+    labels = [c["claim"].split(")")[0] + ")" for c in s3["claims"]]
+    assert labels == ["(a1)", "(a2)", "(b)", "(c)", "(c')", "(d1)", "(d2)"]
+    assert all(isinstance(c["holds"], bool) and c["evidence"] for c in s3["claims"])
+    assert "## Section 3" in report and "| pick-up 4 kg | (21) SPR |" in report
+    assert "(a2) with a non-SPR h" in p.stdout
+    assert {"section3_pickup.png", "section3_waist_spr.png"} <= {p.name for p in pngs}
+
+
+def test_reproduce_section_4_alone_has_no_section_3(tmp_path):
+    """section="4" runs and reports the hydraulic arm's claims only."""
+    from rimp_arm.reproduce import reproduce
+
+    four = reproduce(tmp_path / "four", quick=True, echo=lambda *_: None, section="4")
+    assert "section3" not in four
+    assert "## Section 3" not in (tmp_path / "four" / "report.md").read_text()
 
 
 def test_reproduce_on_dask_gives_the_same_report(tmp_path):
@@ -138,8 +155,9 @@ def test_reproduce_on_dask_gives_the_same_report(tmp_path):
             return [clean(v) for v in x]
         return x
 
-    a = reproduce(tmp_path / "a", quick=True, echo=lambda *_: None, workers=0)
-    b = reproduce(tmp_path / "b", quick=True, echo=lambda *_: None, workers=2)
+    # section 4: the jobs that go to the cluster (section 3 runs in-process either way)
+    a = reproduce(tmp_path / "a", quick=True, echo=lambda *_: None, workers=0, section="4")
+    b = reproduce(tmp_path / "b", quick=True, echo=lambda *_: None, workers=2, section="4")
     assert json.dumps(clean(a), sort_keys=True) == json.dumps(clean(b), sort_keys=True)
     ra = (tmp_path / "a" / "report.md").read_text().replace(str(tmp_path / "a"), "OUT")
     rb = (tmp_path / "b" / "report.md").read_text().replace(str(tmp_path / "b"), "OUT")
