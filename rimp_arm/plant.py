@@ -11,6 +11,7 @@ sinks and the plots ask the plant; adding a plant is one module in `rimp_arm/pla
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -152,6 +153,43 @@ class Plant:
         """Channel name -> (..., njoint) values from act rows (..., na)."""
         adr = np.asarray(model.actuator_actadr)[actuators]
         return {c.name: act[..., adr + c.act_offset] for c in self.channels}
+
+
+@dataclass(frozen=True)
+class PayloadLimits:
+    """What a plant's payload may be: mass up to max_ratio x rated (kg), and where a
+    released one may start (a box of half height half_height_m on or above the floor, up to
+    max_height_m, within max_reach_m of the waist axis)."""
+
+    rated_kg: float
+    half_height_m: float
+    max_reach_m: float
+    max_height_m: float
+    max_ratio: float = 3.0
+    min_kg: float = 1e-3  # MuJoCo needs a mass; 1 g is "empty"
+
+    def check(self, plant: Mapping[str, Any], where: str) -> None:
+        """Refuse (ScenarioError naming the key) a [plant] payload outside these limits."""
+        from rimp_arm.scenario import ScenarioError
+
+        m = plant["payload_mass"]
+        hi = self.max_ratio * self.rated_kg
+        if m is not None and not self.min_kg <= m <= hi:
+            raise ScenarioError(
+                f"{where}: [plant].payload_mass: must be a mass in kg in [{self.min_kg:g}, "
+                f"{hi:g}] ({self.max_ratio:g} x the rated {self.rated_kg:g} kg), got {m!r}"
+            )
+        start = plant["payload_start"]
+        if start is None:
+            return
+        reach = math.hypot(start[0], start[1])
+        half = self.half_height_m
+        if start[2] < half - 1e-9 or reach > self.max_reach_m or start[2] > self.max_height_m:
+            raise ScenarioError(
+                f"{where}: [plant].payload_start: must rest on or above the floor "
+                f"(z >= {half:g} m, the box's half height), at most {self.max_height_m:g} m up "
+                f"and within {self.max_reach_m:g} m of the waist axis, got {start!r}"
+            )
 
 
 #: plant name ([scenario] model) -> class; filled by rimp_arm.plants

@@ -15,6 +15,7 @@ import numpy as np
 
 from rimp_arm.controllers import Controller
 from rimp_arm.identify import PathIdentification, identify_path
+from rimp_arm.reproduce3 import claim_lines
 from rimp_arm.runner import RunResult, SinkBase, load_for_run, run_scenario
 
 #: (label, controller, parameters): the laws compared, both sign forms of (23) and (26)
@@ -455,11 +456,7 @@ def reproduce(
         "## Claims",
         "",
     ]
-    for c in claims:
-        lines += [
-            f"- **{'HOLDS' if c['holds'] else 'DOES NOT HOLD'}**: {c['claim']}.",
-            f"  {c['evidence']}.",
-        ]
+    lines += claim_lines(claims)
     lines += [
         "",
         "How slow the update of (26) is: case (iii) on the painting stroke run for "

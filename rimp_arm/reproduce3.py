@@ -39,6 +39,17 @@ PATHS3 = {
 NON_SPR = {"h0": 50.0, "h1": 0.1, "allow_non_spr": True}
 
 
+def claim_lines(claims: list[dict[str, Any]]) -> list[str]:
+    """A claim per bullet: HOLDS / DOES NOT HOLD, the claim, its evidence (report.md)."""
+    lines = []
+    for c in claims:
+        lines += [
+            f"- **{'HOLDS' if c['holds'] else 'DOES NOT HOLD'}**: {c['claim']}.",
+            f"  {c['evidence']}.",
+        ]
+    return lines
+
+
 def _run(scenario: str, law: str, params: Mapping[str, Any]) -> RunResult:
     over = {f"controller.{k}": v for k, v in params.items()}
     return run_scenario(load_for_run(scenario, over, law))
@@ -242,11 +253,7 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         "### Claims",
         "",
     ]
-    for c in claims:
-        lines += [
-            f"- **{'HOLDS' if c['holds'] else 'DOES NOT HOLD'}**: {c['claim']}.",
-            f"  {c['evidence']}.",
-        ]
+    lines += claim_lines(claims)
     lines += [
         "",
         "### Results",

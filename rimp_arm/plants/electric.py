@@ -7,7 +7,6 @@ pick-up; payload mass per simulation."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -18,13 +17,11 @@ from rimp_arm.model import (
     ELECTRIC_RATED_PAYLOAD_KG,
     load_model,
 )
-from rimp_arm.plant import PAYLOAD_EVENTS, Plant, register
+from rimp_arm.plant import PAYLOAD_EVENTS, PayloadLimits, Plant, register
 from rimp_arm.sim import PlantParams, Simulator
 
-#: the heaviest payload a scenario may ask for, as a multiple of the rated one
-MAX_PAYLOAD_RATIO = 3.0
-MIN_PAYLOAD_KG = 1e-3
-MAX_PAYLOAD_REACH_M = 1.2
+#: the payload: up to 3 x the rated 2.5 kg; a released one starts within 1.2 m of the waist
+PAYLOAD = PayloadLimits(ELECTRIC_RATED_PAYLOAD_KG, ELECTRIC_PAYLOAD_HALF_SIZE_M[2], 1.2, 1.5)
 
 
 def _scenario_error(msg: str):
@@ -52,24 +49,7 @@ class ElectricArm(Plant):
                 f"{where}: [plant].supply_pressure: the electric arm has no hydraulic supply; "
                 'allowed: leave it out (model = "hydraulic" has one)'
             )
-        m = plant["payload_mass"]
-        hi = MAX_PAYLOAD_RATIO * ELECTRIC_RATED_PAYLOAD_KG
-        if m is not None and not MIN_PAYLOAD_KG <= m <= hi:
-            raise _scenario_error(
-                f"{where}: [plant].payload_mass: must be a mass in kg in [{MIN_PAYLOAD_KG:g}, "
-                f"{hi:g}] ({MAX_PAYLOAD_RATIO:g} x the electric arm's rated "
-                f"{ELECTRIC_RATED_PAYLOAD_KG:g} kg), got {m!r}"
-            )
-        start = plant["payload_start"]
-        if start is not None:
-            half = ELECTRIC_PAYLOAD_HALF_SIZE_M[2]
-            reach = math.hypot(start[0], start[1])
-            if start[2] < half - 1e-9 or reach > MAX_PAYLOAD_REACH_M or start[2] > 1.5:
-                raise _scenario_error(
-                    f"{where}: [plant].payload_start: must rest on or above the floor "
-                    f"(z >= {half:g} m, the box's half height), at most 1.5 m up and within "
-                    f"{MAX_PAYLOAD_REACH_M:g} m of the waist axis, got {start!r}"
-                )
+        PAYLOAD.check(plant, where)
 
     def load_model(self, plant: Mapping[str, Any]):
         return load_model("electric", payload_mass=plant.get("payload_mass"))

@@ -17,7 +17,15 @@ from rimp_arm.model import (
     SCENE_XML,
     load_model,
 )
-from rimp_arm.plant import PAYLOAD_EVENTS, Channel, EventKey, EventType, Plant, register
+from rimp_arm.plant import (
+    PAYLOAD_EVENTS,
+    Channel,
+    EventKey,
+    EventType,
+    PayloadLimits,
+    Plant,
+    register,
+)
 from rimp_arm.sim import PlantParams, Simulator
 
 
@@ -32,11 +40,8 @@ def _describe_supply(ev: Mapping[str, Any], t: float, sim: Simulator, i: int) ->
     return f"t = {t:.3f} s: supply pressure x{ev['scale']:g} ({mpa} MPa)"
 
 
-#: the heaviest payload a scenario may ask for, as a multiple of the rated one
-MAX_PAYLOAD_RATIO = 3.0
-MIN_PAYLOAD_KG = 1e-3  # MuJoCo needs a mass; 1 g is "empty"
-#: the released payload must start within this horizontal distance of the waist axis (m)
-MAX_PAYLOAD_REACH_M = 2.5
+#: the payload: up to 3 x the rated mass; a released one starts within 2.5 m of the waist
+PAYLOAD = PayloadLimits(RATED_PAYLOAD_KG, PAYLOAD_HALF_SIZE_M[2], 2.5, 3.0)
 
 
 @functools.cache
@@ -103,23 +108,7 @@ class HydraulicArm(Plant):
                 f"{where}: [plant].supply_pressure: must be a pressure in Pa in [1e6, "
                 f"{relief:g}] (up to the relief valve setting), got {ps!r}"
             )
-        m = plant["payload_mass"]
-        hi = MAX_PAYLOAD_RATIO * RATED_PAYLOAD_KG
-        if m is not None and not MIN_PAYLOAD_KG <= m <= hi:
-            raise _scenario_error(
-                f"{where}: [plant].payload_mass: must be a mass in kg in [{MIN_PAYLOAD_KG:g}, "
-                f"{hi:g}] ({MAX_PAYLOAD_RATIO:g} x the rated {RATED_PAYLOAD_KG:g} kg), got {m!r}"
-            )
-        start = plant["payload_start"]
-        if start is not None:
-            half = PAYLOAD_HALF_SIZE_M[2]
-            reach = math.hypot(start[0], start[1])
-            if start[2] < half - 1e-9 or reach > MAX_PAYLOAD_REACH_M or start[2] > 3.0:
-                raise _scenario_error(
-                    f"{where}: [plant].payload_start: must rest on or above the floor "
-                    f"(z >= {half:g} m, the box's half height), at most 3 m up and within "
-                    f"{MAX_PAYLOAD_REACH_M:g} m of the waist axis, got {start!r}"
-                )
+        PAYLOAD.check(plant, where)
 
     @classmethod
     def check_event(cls, ev: Mapping[str, Any], label: str, data: Mapping[str, Any], where: str):
