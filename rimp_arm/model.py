@@ -40,6 +40,9 @@ PAYLOAD_MASS_KG = 20.0
 PAYLOAD_HALF_SIZE_M = (0.1, 0.1, 0.1)
 #: Payload centre in the forearm frame: 0.1 m beyond the tool flange (site `tool`).
 PAYLOAD_OFFSET_M = (0.94, 0.0, 0.0)
+#: The payload's compiled gravcomp: a billionth of its weight, so that MuJoCo evaluates
+#: gravity compensation (rimp_arm.sim parks a rigidly held payload weightless with it)
+PARKED_GRAVCOMP = 1e-9
 #: The electric arm's rated payload (kg): the PUMA 560's 2.5 kg (models/electric_arm/README.md).
 ELECTRIC_RATED_PAYLOAD_KG = 2.5
 #: Its payload: a 0.1 m aluminium-box part, centred 0.05 m beyond its tool flange.
@@ -109,7 +112,11 @@ def compose(
                 _set_config(act, "supply_pressure", f"{supply_pressure:.17g}")
 
     mass = PAYLOAD_MASS_KG if payload_mass is None else payload_mass
-    payload = root.worldbody.add("body", name="payload", pos=_payload_pos_qpos0())
+    # gravcomp: negligible here, but MuJoCo evaluates gravity compensation only in a model
+    # that has some; the engine makes a rigidly held payload's parked free body weightless
+    payload = root.worldbody.add(
+        "body", name="payload", pos=_payload_pos_qpos0(), gravcomp=PARKED_GRAVCOMP
+    )
     payload.add("freejoint", name="payload_free")
     payload.add(
         "geom",
@@ -143,7 +150,7 @@ def compose_electric(*, payload_mass: float | None = None) -> mujoco.MjSpec:
     mass = ELECTRIC_PAYLOAD_MASS_KG if payload_mass is None else payload_mass
     # forearm origin at qpos0: turret 0.54 + shoulder 0.13 up, upper arm 0.4318 along x
     pos = (0.4318 + ELECTRIC_PAYLOAD_OFFSET_M[0], 0.0, 0.54 + 0.13)
-    body = spec.worldbody.add_body(name="payload", pos=pos)
+    body = spec.worldbody.add_body(name="payload", pos=pos, gravcomp=PARKED_GRAVCOMP)
     body.add_freejoint(name="payload_free")
     body.add_geom(
         name="payload_box",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import mujoco
 import numpy as np
@@ -30,6 +31,57 @@ from rimp_arm.model import (
 RECORD = ("qpos", "qvel", "act", "actuator_force", "site_xpos")
 #: a pick-up grips the payload only this close to the grip point (m)
 GRIP_DISTANCE_M = 0.1
+#: how the payload a run starts with on the flange is held. "rigid": its mass and inertia
+#: become part of the forearm's (per simulation) and its free body waits, weightless, out
+#: of reach of anything (as cheap as a forearm that carried it rigidly: no weld rows, no
+#: contacts) until it is dropped; "weld": the model's soft weld equality on the free body
+#: (the reference the rigid hold is tested against, tests/test_hold.py). A pick-up always
+#: grips with the weld: the floor carries part of the part while the gripper closes.
+HOLD_MODES = ("rigid", "weld")
+#: where a held payload's free body waits in "rigid" mode (m, world)
+PARK_M = (0.0, 0.0, 1000.0)
+
+
+def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """v (..., 3) rotated by unit quaternions q (..., 4) (w, x, y, z)."""
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a b of quaternions (..., 4) (w, x, y, z)."""
+    aw, av = a[..., :1], a[..., 1:]
+    bw, bv = b[..., :1], b[..., 1:]
+    w = aw * bw - (av * bv).sum(-1, keepdims=True)
+    return np.concatenate([w, aw * bv + bw * av + np.cross(av, bv)], axis=-1)
+
+
+def _rotation(quat: np.ndarray) -> np.ndarray:
+    r = np.empty(9)
+    mujoco.mju_quat2Mat(r, np.asarray(quat, dtype=float))
+    return r.reshape(3, 3)
+
+
+def combined_inertial(
+    bodies: Sequence[tuple[float, np.ndarray, np.ndarray, np.ndarray]],
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Mass (kg), centre of mass (m), principal-axes quaternion and principal inertias
+    (kg m^2) of rigidly joined bodies, each (mass, com, iquat, inertia) in one frame (the
+    parallel-axis theorem; what MuJoCo's body_mass, ipos, iquat, inertia hold)."""
+    mass = sum(m for m, _, _, _ in bodies)
+    com = sum(m * np.asarray(c, float) for m, c, _, _ in bodies) / mass
+    tensor = np.zeros((3, 3))
+    for m, c, q, inertia in bodies:
+        r = _rotation(q)
+        d = np.asarray(c, float) - com
+        tensor += r @ np.diag(inertia) @ r.T + m * (d @ d * np.eye(3) - np.outer(d, d))
+    principal, axes = np.linalg.eigh(tensor)
+    if np.linalg.det(axes) < 0:
+        axes[:, 0] *= -1.0
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, axes.flatten())
+    return mass, com, quat, principal
 
 
 @dataclass(frozen=True)
@@ -57,7 +109,11 @@ class Simulator:
 
     command_scale: ctrl = command_scale x the control given to `rollout` (per actuator),
     e.g. a motor's peak torque (N m) for laws whose output is normalised to [-1, 1]; None:
-    ctrl is the control itself (the valve currents)."""
+    ctrl is the control itself (the valve currents). hold: how a gripped payload is held,
+    one of HOLD_MODES (default `Simulator.hold_mode`, "rigid")."""
+
+    #: the hold mode of simulators made without `hold`
+    hold_mode: ClassVar[str] = "rigid"
 
     def __init__(
         self,
@@ -65,9 +121,13 @@ class Simulator:
         nsim: int = 1,
         nthread: int = 1,
         command_scale: np.ndarray | None = None,
+        hold: str | None = None,
     ) -> None:
         if nsim < 1:
             raise ValueError(f"nsim must be >= 1, got {nsim}")
+        self.hold = Simulator.hold_mode if hold is None else hold
+        if self.hold not in HOLD_MODES:
+            raise ValueError(f"hold {self.hold!r}: allowed: {', '.join(HOLD_MODES)}")
         self.model = model
         self.nsim = int(nsim)
         self.batch = Batch(model, self.nsim, nthread=nthread)
@@ -76,6 +136,30 @@ class Simulator:
         self.arm_dof_adr = np.array([model.joint(j).dofadr[0] for j in JOINTS])
         self.weld = model.equality("payload_weld").id
         self.payload = model.body("payload").id
+        self.forearm = model.body("forearm").id
+        p = self.payload
+        if np.any(model.body_ipos[p] != 0) or np.any(model.body_iquat[p] != (1, 0, 0, 0)):
+            raise ValueError("the payload's frame must be its principal frame at its centre")
+        f = self.forearm
+        #: the forearm's own inertial (mass, ipos, iquat, inertia), without a held payload
+        self._forearm_bare = tuple(
+            np.array(a[f])
+            for a in (model.body_mass, model.body_ipos, model.body_iquat, model.body_inertia)
+        )
+        qadr = model.joint("payload_free").qposadr[0]
+        dadr = model.joint("payload_free").dofadr[0]
+        self._payload_q, self._payload_v = slice(qadr, qadr + 7), slice(dadr, dadr + 6)
+        #: per simulation: whether the payload is held ("rigid" mode), and its pose in the
+        #: forearm frame while it is (position m, quaternion)
+        self.held = np.zeros(self.nsim, dtype=bool)
+        self._rel_pos = np.zeros((self.nsim, 3))
+        self._rel_quat = np.tile([1.0, 0.0, 0.0, 0.0], (self.nsim, 1))
+        if self.hold == "rigid" and model.ngravcomp == 0:
+            raise ValueError(
+                "hold 'rigid' parks the held payload weightless (body_gravcomp): the model "
+                "needs a body with gravcomp for MuJoCo to evaluate it (rimp_arm.model gives "
+                "the payload a negligible one)"
+            )
         self._supply_adr = supply_pressure_adr(model)
         #: each valve's compiled supply pressure (Pa), (nu,)
         self.compiled_supply = np.array([p.supply_pressure for p in valve_params(model)])
@@ -135,6 +219,8 @@ class Simulator:
             raise ValueError(f"payload_mass must be > 0 kg, got {mass_kg!r}")
         self.batch.body("payload").mass = mass[:, None]
         self.batch.body("payload").inertia = mass[:, None] * self._inertia_per_kg
+        if self.held.any():  # the forearm carries the new mass
+            self._set_forearm(np.flatnonzero(self.held))
         self.batch.set_const()
 
     def payload_mass(self) -> np.ndarray:
@@ -144,7 +230,84 @@ class Simulator:
         return m[:, self.payload].copy()
 
     def weld_active(self) -> np.ndarray:
-        return self.batch.bind("eq_active")[:, self.weld] != 0
+        """Whether each simulation holds its payload (by the weld, or rigidly)."""
+        return self.held | (self.batch.bind("eq_active")[:, self.weld] != 0)
+
+    # --- holding the payload rigidly -------------------------------------------------
+
+    def _set_forearm(self, ids: np.ndarray) -> None:
+        """The forearm's inertial of simulations ids: its own plus, where held, the
+        payload's at its grip pose (no set_const)."""
+        mass, ipos = self.batch.expand("body_mass"), self.batch.expand("body_ipos")
+        iquat, inertia = self.batch.expand("body_iquat"), self.batch.expand("body_inertia")
+        gravcomp = self.batch.expand("body_gravcomp")
+        f, p = self.forearm, self.payload
+        for i in ids:
+            parts = [self._forearm_bare]
+            if self.held[i]:
+                parts.append(
+                    (mass[i, p], self._rel_pos[i], self._rel_quat[i], inertia[i, p].copy())
+                )
+            mass[i, f], ipos[i, f], iquat[i, f], inertia[i, f] = combined_inertial(parts)
+            gravcomp[i, p] = 1.0 if self.held[i] else 0.0
+
+    def _hold(self, ids: np.ndarray, rel_pos: np.ndarray, rel_quat: np.ndarray) -> None:
+        """Hold the payload of simulations ids (at rest, at reset) rigidly at (rel_pos,
+        rel_quat) in the forearm frame; its free body waits at PARK_M, weightless."""
+        self.held[ids] = True
+        self._rel_pos[ids], self._rel_quat[ids] = rel_pos, rel_quat
+        self._set_forearm(ids)
+        self.batch.set_const(ids)
+        qpos, qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
+        qpos[np.ix_(ids, np.arange(7) + self._payload_q.start)] = (*PARK_M, 1.0, 0.0, 0.0, 0.0)
+        qvel[np.ix_(ids, np.arange(6) + self._payload_v.start)] = 0.0
+        self.batch.bind("eq_active")[ids, self.weld] = 0.0
+
+    def _release(self, ids: np.ndarray) -> None:
+        """Let go of a rigidly held payload: its free body takes the pose and velocity of
+        the point of the forearm it was held at."""
+        qpos, qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
+        f, res = self.forearm, np.zeros(6)
+        for i in ids:
+            model = self.batch.get_model(int(i))
+            d = self.batch.get_data(int(i))
+            mujoco.mj_forward(model, d)
+            rot = d.xmat[f].reshape(3, 3)
+            pos = d.xpos[f] + rot @ self._rel_pos[i]
+            quat = _quat_mul(d.xquat[f], self._rel_quat[i])
+            # the forearm's velocity at its frame origin (rot, lin), world orientation
+            mujoco.mj_objectVelocity(model, d, mujoco.mjtObj.mjOBJ_BODY, f, res, 0)
+            omega, lin = res[:3], res[3:] + np.cross(res[:3], pos - d.xpos[f])
+            qpos[i, self._payload_q] = (*pos, *quat)
+            qvel[i, self._payload_v] = (*lin, *(_rotation(quat).T @ omega))
+            self.held[i] = False
+        self._set_forearm(np.asarray(ids, dtype=int))
+        self.batch.set_const(np.asarray(ids, dtype=int))
+
+    def _fix_payload_records(self, out: dict[str, np.ndarray]) -> None:
+        """Body poses of a held payload: the forearm's composed with the grip pose (its
+        free body waits elsewhere in "rigid" mode)."""
+        h, f, p = np.flatnonzero(self.held), self.forearm, self.payload
+        xquat_f = out["xquat"][h, :, f] if "xquat" in out else None
+        if "xpos" in out:
+            if xquat_f is None:
+                raise ValueError("recording xpos of a rigidly held payload needs xquat too")
+            rel = np.broadcast_to(self._rel_pos[h][:, None], xquat_f[..., 1:].shape)
+            out["xpos"][h, :, p] = out["xpos"][h, :, f] + _quat_rotate(xquat_f, rel)
+        if xquat_f is not None:
+            out["xquat"][h, :, p] = _quat_mul(xquat_f, self._rel_quat[h][:, None])
+
+    def data(self, i: int) -> mujoco.MjData:
+        """Simulation i's MjData with its derived fields computed (mj_forward), a held
+        payload's body pose where it is held."""
+        d = self.batch.get_data(i)
+        mujoco.mj_forward(self.batch.get_model(i), d)
+        if self.held[i]:
+            f, p = self.forearm, self.payload
+            d.xpos[p] = d.xpos[f] + d.xmat[f].reshape(3, 3) @ self._rel_pos[i]
+            d.xquat[p] = _quat_mul(d.xquat[f], self._rel_quat[i])
+            d.xmat[p] = _rotation(d.xquat[p]).flatten()
+        return d
 
     # --- state -----------------------------------------------------------------------
 
@@ -155,6 +318,11 @@ class Simulator:
         simulation, from its payload mass and supply pressure). The payload is welded to the
         flange, or, with payload_at (m, world), released and resting there (for pick-up)."""
         self.batch.reset(keyframe=self.model.key("home").id)
+        if self.held.any():  # the forearm's own inertial again
+            was = np.flatnonzero(self.held)
+            self.held[:] = False
+            self._set_forearm(was)
+            self.batch.set_const(was)
         if params is not None:
             self.set_payload_mass(params.payload_mass)
             if params.supply_pressure is not None:
@@ -181,6 +349,9 @@ class Simulator:
         if payload_at is not None:
             self.payload_drop()
         self.batch.bind("qvel")[:] = 0.0
+        if payload_at is None and self.hold == "rigid":
+            relpose = self.model.eq_data[self.weld]  # the weld's pose: the flange
+            self._hold(np.arange(self.nsim), relpose[3:6], relpose[6:10])
         self.batch.forward()
         self.step_count = 0
         self.problems = []
@@ -224,6 +395,8 @@ class Simulator:
             )
         else:
             self.batch.rollout(nstep, control=control, record=self.record, out=out)
+        if self.held.any() and ("xpos" in out or "xquat" in out):
+            self._fix_payload_records(out)
         self.step_count += nstep
         return out
 
@@ -235,9 +408,12 @@ class Simulator:
     # --- events ----------------------------------------------------------------------
 
     def payload_drop(self, ids: Sequence[int] | None = None) -> None:
-        """Release the payload: the weld deactivates and the payload falls."""
-        eq = self.batch.bind("eq_active")
-        eq[slice(None) if ids is None else np.asarray(ids), self.weld] = 0.0
+        """Release the payload: the weld deactivates (or the rigid hold ends) and the
+        payload falls."""
+        sel = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=int)
+        if self.held[sel].any():
+            self._release(sel[self.held[sel]])
+        self.batch.bind("eq_active")[sel, self.weld] = 0.0
 
     def payload_pickup(
         self, ids: Sequence[int] | None = None, max_distance: float = GRIP_DISTANCE_M
@@ -254,6 +430,8 @@ class Simulator:
         offset = payload_offset(self.model)
         refused, gripped = [], []
         for i in sel:
+            if self.held[i]:
+                continue  # it is in the gripper already
             d = self.batch.get_data(int(i))
             mujoco.mj_kinematics(self.batch.get_model(int(i)), d)
             grip = d.xpos[fore] + d.xmat[fore].reshape(3, 3) @ offset

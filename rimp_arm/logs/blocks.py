@@ -75,6 +75,8 @@ class Arm:
 def initial_data(sim: Any, i: int) -> Any:
     """Simulation i's MjData with its derived fields (poses, actuator forces) computed:
     the batch keeps only the state between calls."""
+    if hasattr(sim, "data"):  # a held payload's pose where it is held (rimp_arm.sim)
+        return sim.data(i)
     import mujoco
 
     d = sim.batch.get_data(i)
