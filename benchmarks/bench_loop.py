@@ -15,9 +15,8 @@ import argparse
 import time
 
 import numpy as np
-from mujoco.batch import Batch
 
-from rimp_arm.runner import SinkBase, load_for_run, run_scenario
+from rimp_arm.runner import Episode, SinkBase, load_for_run, run_scenario
 from rimp_arm.sim import RECORD
 
 
@@ -60,8 +59,9 @@ def main() -> None:
         run_scenario(load_for_run(name, over, args.controller), sinks=[timer])
         loop.append(time.perf_counter() - t0)
         inner.append(timer.t_end - timer.t_start)
-        batch = Batch(rec.model, 1, nthread=1)
-        batch.reset(keyframe=rec.model.key("home").id)
+        # the same physics as the run: the runner's setup and reset (the payload held as
+        # the run holds it), then one raw Batch.rollout of the replayed controls
+        batch = Episode([load_for_run(name, over, args.controller)]).sim.batch
         t0 = time.perf_counter()
         batch.rollout(nstep, control=control, record=RECORD)
         raw.append(time.perf_counter() - t0)
@@ -76,12 +76,13 @@ def main() -> None:
         "  (the rest: model compile, IK, metrics)"
     )
     print(f"  raw Batch.rollout, same controls {ra * 1e3:8.1f} ms  {ra / nstep * 1e6:6.2f} us/step")
-    print(f"  overhead ratio, end to end       {lo / ra:8.2f}x   (goal <= 1.4x)")
+    print(f"  overhead ratio, end to end       {lo / ra:8.2f}x   (goal <= 1.25x)")
     print(f"  overhead ratio, interval loop    {li / ra:8.2f}x")
     print(
         f"  loop overhead per interval       {(li - ra) / nint * 1e6:8.1f} us  "
         f"({nint} intervals of {period * 1e3:g} ms)"
     )
+    print(f"  real-time factor, end to end     {nstep / 1000 / lo:8.1f}x  (goal >= 200x)")
 
 
 if __name__ == "__main__":

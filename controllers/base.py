@@ -111,7 +111,7 @@ class Controller:
         if ref.shape[-1] < 1 + self.preview:
             raise ValueError(f"{self.name} needs {self.preview} preview samples")
         u = self._law(psi, ref, nstep)
-        return np.clip(u, -1.0, 1.0)
+        return np.minimum(np.maximum(u, -1.0), 1.0)  # np.clip without its dispatch cost
 
     def _law(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
         raise NotImplementedError

@@ -70,18 +70,21 @@ class SampledProportional(FixedP):
         self.kp0 = self.kp.copy()
         self.last_d = np.zeros_like(self.kp)  # commanded displacement of the last interval
         self.started = False
+        # constant over the run: computed once, not per interval
+        self._band = self.per_channel("deadband_lsb") * self.lsb
+        self._gamma = self.per_channel("gamma")
+        self._lo = self.kp0 * self.per_channel("kp_min_ratio")
+        self._hi = self.kp0 * self.per_channel("kp_max_ratio")
 
     def _adapt(self, eps: np.ndarray) -> None:
         # eq. (23), with the sign choice documented above
-        band = self.per_channel("deadband_lsb") * self.lsb
+        band = self._band
         s = np.where(np.abs(eps) < band, 0.0, sgn(eps))
         if not self.values["literal_sign"]:
             # a displacement below one count carries no information on K_p (gradient ~ d)
             s = s * np.where(np.abs(self.last_d) < band, 0.0, sgn(self.last_d))
-        kp = self.kp + self.per_channel("gamma") * self.kp * s
-        lo = self.kp0 * self.per_channel("kp_min_ratio")
-        hi = self.kp0 * self.per_channel("kp_max_ratio")
-        self.kp = np.clip(kp, lo, hi)
+        kp = self.kp + self._gamma * self.kp * s
+        self.kp = np.minimum(np.maximum(kp, self._lo), self._hi)  # np.clip, without its checks
 
     def _law(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
         if self.started:  # eps(t) judges the gain used over the last interval

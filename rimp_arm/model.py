@@ -407,6 +407,13 @@ def _land_opening(p: ValveParams, z: float) -> float:
 
 
 def valve_rest_state(p: ValveParams, force: float, supply: float | None = None) -> np.ndarray:
+    """(spool, p_A, p_B) at rest with p_A A_A - p_B A_B = force (N) (`_valve_rest_state`),
+    computed once per process for the same arguments (repeated runs reset alike)."""
+    return _valve_rest_state(p, float(force), None if supply is None else float(supply)).copy()
+
+
+@functools.lru_cache(maxsize=4096)
+def _valve_rest_state(p: ValveParams, force: float, supply: float | None) -> np.ndarray:
     """(spool, p_A, p_B) at which `p`'s valve passes no net flow into either chamber with the
     actuator at rest and p_A A_A - p_B A_B = force (N): the state a real valve holds a load
     in. With null leakage the lands leak towards (p_s + p_T)/2, so holding a load needs the

@@ -243,6 +243,8 @@ def identify(
             return self.inner.state()
 
     class Collect(SinkBase):
+        fields = ("qvel",)
+
         def start(self, run):
             self.dofs = run.sim.arm_dof_adr
             self.u, self.v = [], []

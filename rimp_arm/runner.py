@@ -35,9 +35,9 @@ class Sink(Protocol):
     them). Arrays passed in are reused by the engine: copy what you keep.
 
     A sink may also have a `fields` attribute: mjData fields it needs in `records` beyond
-    the engine's (sim.RECORD), e.g. ("xpos", "xquat"); runs without such a sink record
-    nothing extra. close() is called once whatever happens after start() (an exception,
-    KeyboardInterrupt, divergence)."""
+    the engine's (sim.RECORD: qpos and site_xpos), e.g. ("qvel", "act", "xpos",
+    "xquat"); runs without such a sink record nothing extra. close() is called once
+    whatever happens after start() (an exception, KeyboardInterrupt, divergence)."""
 
     def start(self, run: RunContext) -> None: ...
 
@@ -224,6 +224,15 @@ class GridSignal:
         hi = min(self.nstep, max(last + 1, lo + self.window))
         self.lo, self.values = lo, self.fn(np.arange(lo, hi) * self.h)
 
+    def at(self, first: int, offsets: np.ndarray) -> np.ndarray:
+        """Values at steps first + offsets (offsets sorted, ascending): `self[first +
+        offsets]` without a search for the window."""
+        lo = first + int(offsets[0])
+        hi = first + int(offsets[-1])
+        if not (self.lo <= lo and hi < self.lo + len(self.values)):
+            self._ensure(lo, hi)
+        return self.values[offsets + (first - self.lo)]
+
     def __getitem__(self, idx):
         if isinstance(idx, int):
             if not self.lo <= idx < self.lo + len(self.values):
@@ -279,7 +288,7 @@ class Metrics:
         nsim = ctx.sim.nsim
         self.ctx, self.total, self.r_grid, self.tool_grid = ctx, total, r_grid, tool_grid
         self.lsb = ctx.lsb_per_sim[:, None]
-        self.scale = ctx.psi_scale
+        self.scale = None if np.all(ctx.psi_scale == 1.0) else ctx.psi_scale
         self.tool_site = ctx.model.site("tool").id
         self.qadr = ctx.sim.arm_qpos_adr
         self.t = np.empty(nint)
@@ -311,7 +320,8 @@ class Metrics:
                 self._first = step0 + off + 1  # records are the states after each step
             take = min(n - off, self._buf_q.shape[1] - self._fill)
             dst, src = slice(self._fill, self._fill + take), slice(off, off + take)
-            self._buf_q[:, dst] = rec["qpos"][:, src][:, :, self.qadr] * self.scale
+            q = rec["qpos"][:, src][:, :, self.qadr]
+            self._buf_q[:, dst] = q if self.scale is None else q * self.scale
             self._buf_tool[:, dst] = rec["site_xpos"][:, src, self.tool_site]
             self._buf_u[:, dst] = u[:, src]
             self._fill += take
@@ -427,7 +437,7 @@ class Metrics:
                 "saturation_fraction": float(self.saturated[sel, j].sum() / nrow),
             }
         # 1/8 of a revolution of the joint: of the encoder, times the gear ratio if on a motor
-        bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"] * self.scale
+        bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"] * ctx.psi_scale
         worst = np.abs(err).max(axis=(0, 1)) if err.size and np.isfinite(err).all() else None
         if worst is not None and np.any(worst > bound):
             j = int(np.argmax(worst / bound))
@@ -588,8 +598,8 @@ class Episode:
         self.acc = Metrics(ctx, self.total, self.nint, self.r_grid, tool_grid)
         self.sinks, self.started = sinks, []
         self.k = 0
-        self.scale = ctx.psi_scale
-        self.psi = quantise(self.sim.arm_qpos() * self.scale, self.lsb)
+        self.scale = None if np.all(ctx.psi_scale == 1.0) else ctx.psi_scale
+        self.psi = self._read_encoders()
         self.ok = True
         # physics steps per rollout call: ~0.2 s of work per call whatever nsim (about
         # 10 us per simulation-step on one thread), so that Ctrl-C is seen within 1 s
@@ -610,13 +620,18 @@ class Episode:
             s.start(self.ctx)
             self.started.append(s)
 
+    def _read_encoders(self) -> np.ndarray:
+        q = self.sim.arm_qpos()
+        return quantise(q if self.scale is None else q * self.scale, self.lsb)
+
     def velocity(self) -> np.ndarray:
         """Tachometer reading dpsi/dt at the current sampling instant (rad/s), (nsim, 3)."""
-        return self.sim.arm_qvel() * self.scale
+        v = self.sim.arm_qvel()
+        return v if self.scale is None else v * self.scale
 
     def reference(self) -> np.ndarray:
         """r(t_k + i dt), i = 0..preview: (nsim, 3, 1 + preview) (rad)."""
-        r = self.r_grid[self.k * self.n + self.offsets].T[None]  # one for every simulation
+        r = self.r_grid.at(self.k * self.n, self.offsets).T[None]  # one for every simulation
         return np.broadcast_to(r, (self.sim.nsim, *r.shape[1:])) if self.sim.nsim > 1 else r
 
     def advance(self, profile: np.ndarray, state: Mapping[str, np.ndarray], r=None) -> bool:
@@ -637,8 +652,7 @@ class Episode:
             self.acc.physics(step0 + a, rec, u)
         if step0 + nk == self.total:  # an event at the very end of the run
             _events(self.ctx.plant, sim, self.schedule, self.total, sinks, notify=False)
-        # t_{k+1}: this sample, the next's input
-        self.psi = quantise(sim.arm_qpos() * self.scale, self.lsb)
+        self.psi = self._read_encoders()  # t_{k+1}: this sample, the next's input
         self.ok = self.acc.sample(k, step0 + nk, self.psi, state)
         self.k = k + 1
         return self.ok

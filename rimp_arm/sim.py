@@ -27,8 +27,10 @@ from rimp_arm.model import (
     valve_params,
 )
 
-#: what every rollout records, (nsim, nstep, ...) each
-RECORD = ("qpos", "qvel", "act", "actuator_force", "site_xpos")
+#: what every rollout records, (nsim, nstep, ...) each: what the metrics need (joint angles,
+#: the tool point); a sink asks for more with `fields` (the logs: velocities, drive states,
+#: forces, body poses), and runs without one do not pay for them (about 0.4 us a step)
+RECORD = ("qpos", "site_xpos")
 #: a pick-up grips the payload only this close to the grip point (m)
 GRIP_DISTANCE_M = 0.1
 #: how the payload a run starts with on the flange is held. "rigid": its mass and inertia
@@ -169,6 +171,9 @@ class Simulator:
         self.nominal_supply = np.broadcast_to(self.compiled_supply, (self.nsim, nvalve)).copy()
         self.command_scale = None if command_scale is None else np.asarray(command_scale, float)
         self._inertia_per_kg = model.body_inertia[self.payload] / model.body_mass[self.payload]
+        #: whether the batch holds per-simulation model fields (else get_model(i) is the
+        #: model itself, and reset need not copy it)
+        self._per_sim_model = False
         self._scratch = mujoco.MjData(model)
         self.step_count = 0
         #: (simulation, one line) per thing that went wrong in a run (a refused pick-up, ...)
@@ -217,6 +222,7 @@ class Simulator:
         mass = np.broadcast_to(np.asarray(mass_kg, dtype=float), (self.nsim,))
         if np.any(~np.isfinite(mass)) or np.any(mass <= 0):
             raise ValueError(f"payload_mass must be > 0 kg, got {mass_kg!r}")
+        self._per_sim_model = True
         self.batch.body("payload").mass = mass[:, None]
         self.batch.body("payload").inertia = mass[:, None] * self._inertia_per_kg
         if self.held.any():  # the forearm carries the new mass
@@ -241,6 +247,7 @@ class Simulator:
         mass, ipos = self.batch.expand("body_mass"), self.batch.expand("body_ipos")
         iquat, inertia = self.batch.expand("body_iquat"), self.batch.expand("body_inertia")
         gravcomp = self.batch.expand("body_gravcomp")
+        self._per_sim_model = True
         f, p = self.forearm, self.payload
         for i in ids:
             parts = [self._forearm_bare]
@@ -336,7 +343,7 @@ class Simulator:
         for i in range(self.nsim):
             key = (float(masses[i]), *map(float, supply[i]))
             if key not in cache:
-                model = self.batch.get_model(i)
+                model = self.batch.get_model(i) if self._per_sim_model else self.model
                 d = self._scratch
                 mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
                 if payload_at is not None:

@@ -321,6 +321,7 @@ def test_unlogged_runs_record_nothing_extra(tmp_path):
     scn = load_for_run(str(write_scenario(tmp_path / "s.toml")), {}, None)
     run_scenario(scn, [Plain()])
     assert seen["record"] == RECORD and seen["keys"] == set(RECORD)
+    assert RECORD == ("qpos", "site_xpos")  # what the metrics read, nothing more
 
 
 def test_sinks_closed_on_interrupt(tmp_path):

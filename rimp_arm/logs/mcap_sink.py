@@ -59,7 +59,6 @@ from foxglove.messages import (
 
 from rimp_arm.logs import geometry, protopack
 from rimp_arm.logs.blocks import (
-    POSE_FIELDS,
     Arm,
     Block,
     Sample,
@@ -207,7 +206,7 @@ class McapSink:
     for zstd's default 3). scene_period_s: how often the SceneUpdate is repeated so that
     seeking in Foxglove always finds the geometry."""
 
-    fields = POSE_FIELDS
+    fields = StepBuffer.RAW
 
     def __init__(
         self,

@@ -33,6 +33,8 @@ def _envelope(t: np.ndarray, y: np.ndarray, nbin: int):
 class PlotSink:
     """Writes `path` (.png) when the run ends (also after an interrupt: what ran so far)."""
 
+    fields = ("act",)  # the drive channels it draws
+
     def __init__(self, path: str | Path, *, sim: int = 0, dpi: int = 110) -> None:
         self.path = Path(path)
         self.sim = int(sim)

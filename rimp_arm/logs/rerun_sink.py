@@ -36,7 +36,6 @@ import rerun.blueprint as rrb
 
 from rimp_arm.logs import geometry
 from rimp_arm.logs.blocks import (
-    POSE_FIELDS,
     Arm,
     Block,
     Sample,
@@ -217,7 +216,7 @@ class RerunSink:
     ~0.4 ms whatever its size, so at 1 s blocks the calls alone were ~5 us per physics
     step)."""
 
-    fields = POSE_FIELDS
+    fields = StepBuffer.RAW
 
     def __init__(
         self,
