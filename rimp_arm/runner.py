@@ -145,12 +145,31 @@ def quantise(q: np.ndarray, lsb: float | np.ndarray) -> np.ndarray:
     return np.round(q / lsb) * lsb
 
 
+#: references built in this process, by (reference table, geometry): a Reference does not
+#: change once built, and repeated runs (reproduce, sweeps, benchmarks) reuse it
+_REFERENCES: dict[tuple, refmod.Reference] = {}
+
+
 def build_reference(scn: Scenario, geometry: refmod.ArmGeometry) -> refmod.Reference:
     r = scn["reference"]
+    key = (
+        repr(sorted(r.items())),
+        *(
+            tuple(np.atleast_1d(getattr(geometry, f)).tolist())
+            for f in geometry.__dataclass_fields__
+        ),
+    )
+    ref = _REFERENCES.get(key)
+    if ref is not None:
+        return ref
     try:
-        return refmod.REFERENCE_TYPES[r["type"]].build(r, geometry)
+        ref = refmod.REFERENCE_TYPES[r["type"]].build(r, geometry)
     except (refmod.UnreachableError, ValueError) as exc:
         raise ScenarioError(f"{scn.path}: [reference]: {exc}") from None
+    if len(_REFERENCES) >= 64:
+        _REFERENCES.clear()
+    _REFERENCES[key] = ref
+    return ref
 
 
 def make_controller(scn: Scenario, lsb: float) -> Controller:
@@ -290,7 +309,10 @@ class Metrics:
         self.lsb = ctx.lsb_per_sim[:, None]
         self.scale = None if np.all(ctx.psi_scale == 1.0) else ctx.psi_scale
         self.tool_site = ctx.model.site("tool").id
-        self.qadr = ctx.sim.arm_qpos_adr
+        adr = ctx.sim.arm_qpos_adr
+        contiguous = np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr)))
+        # a slice where the joints' qpos are contiguous: a view, not a gather
+        self.qadr = slice(int(adr[0]), int(adr[0]) + len(adr)) if contiguous else adr
         self.t = np.empty(nint)
         self.ref = np.empty((nsim, nint, 3))
         self.psi = np.empty((nsim, nint, 3))

@@ -136,6 +136,9 @@ class Simulator:
         self.timestep = float(model.opt.timestep)
         self.arm_qpos_adr = np.array([model.joint(j).qposadr[0] for j in JOINTS])
         self.arm_dof_adr = np.array([model.joint(j).dofadr[0] for j in JOINTS])
+        a = self.arm_qpos_adr
+        contiguous = np.array_equal(a, np.arange(a[0], a[0] + len(a)))
+        self._arm_q = slice(int(a[0]), int(a[0]) + len(a)) if contiguous else a
         self.weld = model.equality("payload_weld").id
         self.payload = model.body("payload").id
         self.forearm = model.body("forearm").id
@@ -365,7 +368,7 @@ class Simulator:
 
     def arm_qpos(self) -> np.ndarray:
         """Joint positions (rad), (nsim, 3)."""
-        return self._qpos[:, self.arm_qpos_adr]  # fancy indexing: a copy
+        return self._qpos[:, self._arm_q].copy()
 
     def arm_qvel(self) -> np.ndarray:
         """Joint velocities (rad/s), (nsim, 3)."""
