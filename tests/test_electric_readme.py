@@ -232,6 +232,8 @@ def test_kinematics_and_payload_tables_match_the_model(model):
     np.testing.assert_allclose(mm.payload_offset(model), offset)
     # centred 0.05 m (half the box) beyond the tool flange
     assert offset[0] == pytest.approx(model.site("tool").pos[0] + half[0])
+    gravcomp = _nums(p["payload `gravcomp`"][0])[0]
+    assert gravcomp == model.body_gravcomp[model.body("payload").id] > 0
 
 
 # --------------------------------------------------------------------------- derived tables

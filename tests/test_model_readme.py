@@ -61,6 +61,8 @@ def test_masses_ranges_and_areas(table, arm_model):
     assert _nums(table["Simulation/`option/timestep`"][0])[0] == m.opt.timestep
     payload = _nums(table["Composed payload/`payload_box` `mass`"][0])[0]
     assert payload == m.body("payload").mass[0]
+    gravcomp = _nums(table["Composed payload/`payload` `gravcomp`"][0])[0]
+    assert gravcomp == m.body_gravcomp[m.body("payload").id] > 0
     for name, p in params.items():
         sec = f"{name.capitalize()} actuator"
         for key in ("overlap", "null_leakage", "bulk_modulus", "dead_volume_a"):
