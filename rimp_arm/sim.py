@@ -252,13 +252,17 @@ class Simulator:
         gravcomp = self.batch.expand("body_gravcomp")
         self._per_sim_model = True
         f, p = self.forearm, self.payload
+        done: dict[tuple, tuple] = {}  # simulations with the same payload and grip: one sum
         for i in ids:
-            parts = [self._forearm_bare]
-            if self.held[i]:
-                parts.append(
-                    (mass[i, p], self._rel_pos[i], self._rel_quat[i], inertia[i, p].copy())
-                )
-            mass[i, f], ipos[i, f], iquat[i, f], inertia[i, f] = combined_inertial(parts)
+            key = (bool(self.held[i]), float(mass[i, p]), *self._rel_pos[i], *self._rel_quat[i])
+            if key not in done:
+                parts = [self._forearm_bare]
+                if self.held[i]:
+                    parts.append(
+                        (mass[i, p], self._rel_pos[i], self._rel_quat[i], inertia[i, p].copy())
+                    )
+                done[key] = combined_inertial(parts)
+            mass[i, f], ipos[i, f], iquat[i, f], inertia[i, f] = done[key]
             gravcomp[i, p] = 1.0 if self.held[i] else 0.0
 
     def _hold(self, ids: np.ndarray, rel_pos: np.ndarray, rel_quat: np.ndarray) -> None:
