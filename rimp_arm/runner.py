@@ -190,16 +190,20 @@ class ControllerBank(Controller):
         self.name, self.period, self.preview = first.name, first.period, first.preview
         self.njoint, self.lsb, self.values = first.njoint, first.lsb, first.values
         self.state_units = first.state_units
-        self.uses_velocity, self.needs_model = first.uses_velocity, first.needs_model
+        # a group whose law reads the tachometer makes the bank read it for all
+        self.uses_velocity = any(c.uses_velocity for _, c in groups)
+        self.needs_model = any(c.needs_model for _, c in groups)
         self.nsim = 0
 
     def observe(self, velocity: np.ndarray) -> None:
         for idx, c in self.groups:
-            c.observe(velocity if len(self.groups) == 1 else velocity[idx])
+            if c.uses_velocity:
+                c.observe(velocity if len(self.groups) == 1 else velocity[idx])
 
     def attach(self, oracle: Any) -> None:
         for _, c in self.groups:
-            c.attach(oracle)
+            if c.needs_model:
+                c.attach(oracle)
 
     def reset(self, nsim: int) -> None:
         self.nsim = nsim

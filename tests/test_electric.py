@@ -174,3 +174,23 @@ def test_nominal_inertias_of_the_laws_are_the_models():
     mujoco.mj_fullM(m, d, full)
     j = np.diag(full) / m.actuator_gear[:, 0] ** 2 / m.actuator_ctrlrange[:, 1]
     np.testing.assert_allclose(J_NOMINAL, j, rtol=5e-3)
+
+
+def test_batch_mixes_tachometer_and_filtered_velocity():
+    """Simulations of one batch may read velocity differently (a per-simulation law
+    parameter); each equals its single run."""
+    from rimp_arm.runner import load_batch
+
+    over = {"scenario.duration": 0.5}
+    batch = run_scenario(
+        load_batch(
+            "electric_painting_line", over, "mrac_spr", {"controller.tachometer": [False, True]}
+        )
+    )
+    for i, tacho in enumerate((False, True)):
+        one = run_scenario(
+            load_for_run(
+                "electric_painting_line", {**over, "controller.tachometer": tacho}, "mrac_spr"
+            )
+        )
+        np.testing.assert_array_equal(batch.psi[i], one.psi[0])
