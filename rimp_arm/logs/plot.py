@@ -102,6 +102,9 @@ class PlotSink:
         t = np.asarray(self._t)
         err = np.asarray(self._err).reshape(-1, len(joints))
         internals = {k: np.asarray(v).reshape(-1, len(joints)) for k, v in self._internals.items()}
+        # an internal in rad (a reference model's output y) is drawn with r and psi
+        beside = {k: v for k, v in internals.items() if self._units.get(k) == "rad"}
+        internals = {k: v for k, v in internals.items() if k not in beside}
         pt = np.asarray(self._p_t)
         nch = len(self._chan)
         p = np.asarray(self._p).reshape(len(self._p), 3 * nch, len(joints))
@@ -112,7 +115,8 @@ class PlotSink:
         u = np.asarray(self._u).reshape(-1, 3, len(joints))
         fig = Figure(figsize=(15, 12), dpi=self.dpi, layout="constrained")
         FigureCanvasAgg(fig)
-        axes = fig.subplots(4, len(joints), sharex=True, squeeze=False)
+        nrow = 4 if nch else 3  # a plant without drive channels: no fourth row
+        axes = fig.subplots(nrow, len(joints), sharex=True, squeeze=False)
         scn = self.run.scenario
         fig.suptitle(
             f"{scn.name}: {scn['controller']['name']}, dt = "
@@ -151,14 +155,22 @@ class PlotSink:
             if len(t):
                 ax.plot(t, ref[:, j], lw=1.2, color="0.4", label="reference r")
                 ax.plot(t, psi[:, j], lw=0.8, color="tab:blue", ls="--", label="encoder psi")
+                for key, v in beside.items():
+                    ax.plot(t[: len(v)], v[:, j], lw=0.8, color="tab:green", ls=":", label=key)
                 ax2 = ax.twinx()
                 ax2.fill_between(t, u[:, 0, j], u[:, 2, j], color="tab:red", alpha=0.2, lw=0)
                 ax2.plot(t, u[:, 1, j], lw=0.8, color="tab:red", label="command (mean)")
                 ax2.set_ylabel(self.run.plant.command[0].replace("_", " "), color="tab:red")
                 ax.legend(loc="upper left", fontsize=8)
-            ax.set_title(f"{name}: r, psi (rad); command (min/mean/max)")
+            ax.set_title(
+                f"{name}: r, psi{''.join(', ' + k for k in beside)} (rad); command (min/mean/max)"
+            )
             ax.set_ylabel("rad")
 
+            if not nch:
+                ax.set_xlabel("t (s)")
+                ax.set_xlim(0.0, t_end)
+                continue
             ax = axes[3, j]
             if len(pt) and nch:
                 for c_i, c in enumerate(self._chan):
