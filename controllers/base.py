@@ -58,6 +58,9 @@ class Controller:
         unknown = set(params) - set(self.params)
         if unknown:
             raise KeyError(f"unknown parameter(s) {sorted(unknown)} for {self.name}")
+        problems = self.check(params, int(njoint))  # e.g. a non-SPR h of law (21)
+        if problems:
+            raise ValueError(f"{self.name}: {problems[0]}")
         self.period = float(period)
         self.njoint = int(njoint)
         self.lsb = float(lsb)

@@ -371,7 +371,9 @@ def test_lyapunov_updfcn_by_hand():
 
 def test_spr_updfcn_by_hand():
     gamma, h0, h1 = [0.7, 2.5], [1.0, 3.0], [0.1, 0.4]
-    law, x, psi, ref = _build("mrac_spr", {"gamma": gamma, "h0": h0, "h1": h1})
+    # joint 1's h sits on the SPR boundary (h0/h1 = b/a): the arithmetic is what is tested
+    params = {"gamma": gamma, "h0": h0, "h1": h1, "allow_non_spr": True}
+    law, x, psi, ref = _build("mrac_spr", params)
     expected = np.zeros(x.shape)
     for s in range(2):
         for j in range(2):
@@ -385,7 +387,8 @@ def test_spr_updfcn_by_hand():
 
 def test_spr_without_tachometer_uses_the_filtered_encoder():
     gamma, h0, h1 = [0.7, 2.5], [1.0, 3.0], [0.1, 0.4]
-    law, x, psi, ref = _build("mrac_spr", {"gamma": gamma, "h0": h0, "h1": h1}, tachometer=False)
+    params = {"gamma": gamma, "h0": h0, "h1": h1, "allow_non_spr": True}  # arithmetic only
+    law, x, psi, ref = _build("mrac_spr", params, tachometer=False)
     dx = law.updfcn(0.0, x, psi, ref)
     u = law.outfcn(0.0, x, psi, ref)
     for s in range(2):
@@ -407,7 +410,17 @@ def test_spr_integral_updfcn_by_hand():
         [[0.01, -0.02], [0.03, 0.004]],
     )
     law = REGISTRY["mrac_spr_integral"](
-        1e-3, 2, 1e-6, **BASE, gamma=gamma, a_i=a_i, h_i=h_i, h0=h0, h1=h1, ki=[30.0, 7.0]
+        1e-3,
+        2,
+        1e-6,
+        **BASE,
+        gamma=gamma,
+        a_i=a_i,
+        h_i=h_i,
+        h0=h0,
+        h1=h1,
+        ki=[30.0, 7.0],
+        allow_non_spr=True,  # the arithmetic is what is tested, not this h
     )
     law.reset(2)
     law.observe(np.array(VEL))
@@ -764,3 +777,11 @@ def test_projection_keeps_gains_in_their_interval():
     np.testing.assert_array_equal(out[0, :, law.ik + 1], [0.01, 0.02, 0.0])
     free = _spr_law()
     np.testing.assert_array_equal(free.project(x.copy()), x)  # off by default
+
+
+def test_a_non_spr_law_is_refused_when_built():
+    """The SPR check runs when the law is built, not only when a scenario is validated."""
+    cls = REGISTRY["mrac_spr"]
+    with pytest.raises(ValueError, match="strictly positive real"):
+        cls(1e-3, 3, 2 * np.pi / 1024, h0=50.0, h1=0.1)
+    cls(1e-3, 3, 2 * np.pi / 1024, h0=50.0, h1=0.1, allow_non_spr=True)  # on request
