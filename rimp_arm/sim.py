@@ -290,7 +290,8 @@ class Simulator:
             pos = d.xpos[f] + rot @ self._rel_pos[i]
             quat = _quat_mul(d.xquat[f], self._rel_quat[i])
             # the forearm's velocity at its frame origin (rot, lin), world orientation
-            mujoco.mj_objectVelocity(model, d, mujoco.mjtObj.mjOBJ_BODY, f, res, 0)
+            # (mjOBJ_XBODY: the frame; mjOBJ_BODY would give it at the centre of mass)
+            mujoco.mj_objectVelocity(model, d, mujoco.mjtObj.mjOBJ_XBODY, f, res, 0)
             omega, lin = res[:3], res[3:] + np.cross(res[:3], pos - d.xpos[f])
             qpos[i, self._payload_q] = (*pos, *quat)
             qvel[i, self._payload_v] = (*lin, *(_rotation(quat).T @ omega))
@@ -337,6 +338,8 @@ class Simulator:
             self.held[:] = False
             self._set_forearm(was)
             self.batch.set_const(was)
+        if self.batch.expanded("eq_data") is not None:  # a pick-up's grip: the weld's again
+            self.batch.expand("eq_data")[:, self.weld] = self.model.eq_data[self.weld]
         if params is not None:
             self.set_payload_mass(params.payload_mass)
             if params.supply_pressure is not None:

@@ -162,3 +162,48 @@ def test_held_payload_is_drawn_where_it_is_held():
     np.testing.assert_allclose(d.xpos[pay], flange, atol=1e-12)
     np.testing.assert_allclose(rec["xpos"][0, -1, pay], flange, atol=1e-9)
     assert sim.batch.bind("qpos")[0, model.joint("payload_free").qposadr[0] + 2] > 100  # parked
+
+
+def _dropped_payload(hold: str) -> np.ndarray:
+    """The payload's path (m) after the electric arm lets go of it mid-swing."""
+    model = rimp_arm.load_model("electric", payload_mass=4.0)
+    sim = Simulator(model, 1, hold=hold, command_scale=np.full(3, 0.9))
+    sim.record_also(("xpos", "xquat"))
+    sim.reset(rimp_arm.model.HOME_QPOS)
+    hold_u = sim.batch.bind("ctrl")[0] / 0.9
+    swing = np.ascontiguousarray(np.tile(hold_u + (0.5, 0.3, 0.4), (1, 300, 1)))
+    sim.rollout(swing)  # the arm swings fast: the flange moves at about 1 m/s
+    sim.payload_drop()
+    rec = sim.rollout(np.ascontiguousarray(np.tile(hold_u, (1, 200, 1))))
+    return rec["xpos"][0, :, model.body("payload").id].copy()
+
+
+def test_a_dropped_payload_flies_as_the_weld_releases_it():
+    """At the drop the free body takes the flange point's velocity (MuJoCo's free-joint
+    convention: linear in the world frame, angular in the body's): its flight after the
+    release follows the weld-released one within 1 mm over 0.2 s."""
+    weld, rigid = _dropped_payload("weld"), _dropped_payload("rigid")
+    assert np.linalg.norm(weld[-1] - weld[0]) > 0.05  # it flew
+    assert np.abs(rigid - weld).max() < 1e-3
+
+
+def test_reset_after_a_pickup_holds_as_a_fresh_simulator():
+    """A pick-up's grip pose does not leak into the next reset."""
+    model = rimp_arm.load_model(payload_mass=60.0)
+    fresh = Simulator(model, 2)
+    fresh.reset(rimp_arm.model.HOME_QPOS)
+    for hold in ("rigid", "weld"):
+        used = Simulator(model, 2, hold=hold)
+        used.reset(rimp_arm.model.HOME_QPOS)  # held: the batch has per-simulation fields
+        used.payload_drop()
+        eq = used.batch.expand("eq_data")
+        eq[0, used.weld, 3:6] += (0.08, 0.0, 0.0)  # as a grip 8 cm off the flange leaves it
+        used.reset(rimp_arm.model.HOME_QPOS)
+        np.testing.assert_array_equal(
+            used.batch.expanded("eq_data")[:, used.weld], np.tile(model.eq_data[used.weld], (2, 1))
+        )
+        ref = fresh if hold == "rigid" else Simulator(model, 2, hold="weld")
+        if hold == "weld":
+            ref.reset(rimp_arm.model.HOME_QPOS)
+        for name in ("act", "ctrl"):
+            np.testing.assert_array_equal(used.batch.bind(name), ref.batch.bind(name), name)
