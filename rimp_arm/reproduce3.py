@@ -66,6 +66,14 @@ def _rms(x: np.ndarray, axis=0) -> np.ndarray:
     return np.sqrt(np.mean(x**2, axis=axis)) if x.size else np.full(3, np.nan)
 
 
+def _tool(r: RunResult) -> float:
+    """Tool-path RMS (mm); a run that diverged or lost tracking counts as infinitely bad
+    (never as a NaN that a comparison would read as neither better nor worse)."""
+    m = r.metrics
+    v = m["tool_path_rms_mm"]
+    return float("inf") if m["diverged"] or m["lost_tracking"] or not np.isfinite(v) else v
+
+
 def _window(r: RunResult, a: float, b: float) -> np.ndarray:
     return (r.t > a) & (r.t <= b)
 
@@ -92,21 +100,28 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         f"h = [1, 0.1]: {ea['spr']:.1f} -> {la['spr']:.1f} LSB, K_p(end) = "
         f"{spr.internals['kp'][0, -1, 0]:.3g}"
     )
+    # "xi -> 0": the late error at most half the early one
+    decays = {k: bool(la[k] <= 0.5 * ea[k]) for k in ("spr", "bad")}
     claims.append(
         {
             "claim": "(a1) with J constant (the waist alone moving), (21) with an SPR h drives "
             "xi -> 0",
-            "holds": bool(la["spr"] <= 0.5 * ea["spr"]),
-            "evidence": spr_note + ". The error stays small and bounded but does not decay: "
-            "the waist's Coulomb friction (0.46 of the peak torque, model README) is outside "
-            "model (4). On model (4) itself (no friction, no gravity) it decays by a factor "
-            "of about 45 in 20 s (tests/test_mrac.py)",
+            "holds": decays["spr"],
+            "evidence": spr_note
+            + (
+                ""
+                if decays["spr"]
+                else ". The error stays small and bounded but does not decay: the waist's "
+                "Coulomb friction (0.46 of the peak torque, model README) is outside model (4)"
+            )
+            + ". On model (4) itself (no friction, no gravity) it decays by a factor of about "
+            "45 in 20 s (tests/test_mrac.py)",
         }
     )
     claims.append(
         {
             "claim": "(a2) with a non-SPR h, (21) does not drive xi -> 0",
-            "holds": bool(diverged_bad or la["bad"] >= 2.0 * la["spr"]),
+            "holds": bool(diverged_bad or not decays["bad"]),
             "evidence": f"h = [50, 0.1] (h0/h1 = 500 > b/a = 40, allow_non_spr): waist RMS e "
             f"{ea['bad']:.1f} -> {la['bad']:.1f} LSB over the same windows, K_p(end) = "
             f"{bad.internals['kp'][0, -1, 0]:.3g}"
@@ -129,7 +144,7 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
 
     # (b) sudden heavy pick-up: recovery of model following, (12)-(13) against (16)+(19)
     pick = runs["pick-up 4 kg"]
-    t_pick = 2.0
+    t_pick = next(e["t"] for e in load_for_run(PATHS3["pick-up 4 kg"], {}, None)["events"])
     rec: dict[str, np.ndarray] = {}
     for label in ("(12)-(13) Dubowsky", "(16)+(19) sensitivity", "(6) fixed gains"):
         r = pick[label]
@@ -147,7 +162,8 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
     claims.append(
         {
             "claim": "(b) after a sudden heavy pick-up, (12)-(13) (sensitivities blind to "
-            "psi) recovers tracking of the reference model more slowly than (16)+(19)",
+            "psi) recovers tracking of the reference model more slowly than (16)+(19) (a larger "
+            "model-following error over the second after the grip, on most joints)",
             "holds": len(worse) >= 2,
             "evidence": "RMS e in the 1 s after the 4 kg grip (waist / shoulder / elbow): "
             f"(12)-(13) {_f3(dub, '.1f')}; (16)+(19) {_f3(sens, '.1f')}; fixed (6) "
@@ -177,25 +193,23 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
             if label.startswith("(1") or label.startswith("(2") or "integral" in label:
                 better[label] = better.get(label, 0) + int(np.sum(erms < fixed_e))
                 total[label] = total.get(label, 0) + 3
-    ct_tool = np.mean([by["computed torque"].metrics["tool_path_rms_mm"] for by in runs.values()])
-    best = {
-        label: np.mean([by[label].metrics["tool_path_rms_mm"] for by in runs.values()])
-        for label in better
-    }
+    ct_tool = np.mean([_tool(by["computed torque"]) for by in runs.values()])
+    best = {label: np.mean([_tool(by[label]) for by in runs.values()]) for label in better}
     claims.append(
         {
             "claim": "(c) along fast paths with J(t) varying, the adaptive laws follow the "
             "reference model better than law (6) with fixed gains",
             "holds": all(better[k] > total[k] / 2 for k in better),
             "evidence": "joints x paths where RMS e beats fixed (6): "
-            + "; ".join(f"{k} {better[k]}/{total[k]}" for k in better),
+            + "; ".join(f"{k} {better[k]}/{total[k]}" for k in better)
+            + " (the integral law follows its own model, (7) with integral action)",
         }
     )
     claims.append(
         {
             "claim": "(c') a decentralised adaptive law tracks the path as well as the "
-            "centralised computed torque with the nominal model",
-            "holds": bool(min(best.values()) <= 1.5 * ct_tool),
+            "centralised computed torque with the nominal model (tool-path RMS within 25%)",
+            "holds": bool(min(best.values()) <= 1.25 * ct_tool),
             "evidence": f"mean tool path RMS: computed torque {ct_tool:.2f} mm; "
             + "; ".join(f"{k} {v:.2f} mm" for k, v in best.items()),
         }
@@ -206,6 +220,9 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
     ele4 = _run("electric_painting_line", "sampled_proportional", {})
     sec4 = _run("painting_line", "sampled_proportional", {})
     ele3 = runs["painting line"]["(21) SPR"]
+    model4 = {k: _tool(runs["painting line"][k]) for k in better}  # the model-(4) laws
+    best_label = min(model4, key=model4.get)
+    best_ele = model4[best_label]
 
     def brief(r: RunResult) -> str:
         m = r.metrics
@@ -223,7 +240,7 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         {
             "claim": "(d1) a model-(4) law does worse on the hydraulic arm than the section-4 "
             "law made for it",
-            "holds": bool(hyd4.metrics["tool_path_rms_mm"] > sec4.metrics["tool_path_rms_mm"]),
+            "holds": bool(_tool(hyd4) > _tool(sec4)),
             "evidence": f"hydraulic painting_line: (ii) at 50 ms {brief(sec4)}; (21) at 1 ms "
             f"{brief(hyd4)}. {lag_note}",
         }
@@ -232,8 +249,9 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         {
             "claim": "(d2) a section-4 law does worse on the electric arm than the model-(4) "
             "laws made for it",
-            "holds": bool(ele4.metrics["tool_path_rms_mm"] > ele3.metrics["tool_path_rms_mm"]),
-            "evidence": f"electric_painting_line: (21) at 1 ms {brief(ele3)}; (ii) at 50 ms "
+            "holds": bool(_tool(ele4) > best_ele),
+            "evidence": f"electric_painting_line: the best model-(4) law, {best_label}, tool "
+            f"{best_ele:.1f} mm; (21) at 1 ms {brief(ele3)}; (ii) at 50 ms "
             f"{brief(ele4)}. {lag_note}; on the current-driven arm (ii)'s deadbeat gain K_p/dt "
             "acts as a stiff proportional gain on the motor angle",
         }
