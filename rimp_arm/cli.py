@@ -277,7 +277,8 @@ def cmd_list(args: argparse.Namespace) -> int:
     print("models ([scenario] model):")
     for name, cls in PLANTS.items():
         print(f"  {name:{w}s} {cls.description}")
-        print(f"      channels: {', '.join(c.name for c in cls.channels)}")
+        print(f"      channels: {', '.join(c.name for c in cls.channels) or '(none)'}")
+        print(f"      command: {cls.command[0]} ({cls.command[1]})")
         print(f"      events: {', '.join(cls.events)}")
         print(f"      per-simulation [plant] keys: {', '.join(cls.per_sim_params)}")
     return 0
