@@ -1,4 +1,5 @@
-"""rimp-arm: a MuJoCo testbed for decentralised adaptive control of a hydraulic arm."""
+"""rimp-arm: a MuJoCo testbed for decentralised adaptive control of robot arms (a hydraulic
+RIMP-1000-class arm and a d-c motor arm), after Malinowski."""
 
 from rimp_arm._plugin import PluginVersionError, load_plugin
 from rimp_arm.model import (
