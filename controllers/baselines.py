@@ -3,7 +3,8 @@ they use the arm's full rigid-body model (the engine's `attach`, `needs_model`),
 paper's decentralised laws avoid. Run "analog" at the physics rate.
 
 computed_torque   u = M(q) (r'' + K_d (r' - psi') + K_p (r - psi)) + c(q, q') + g(q)
-                  (the nominal model: rated payload rigidly held; per joint in psi)
+                  + the model's viscous and Coulomb joint friction (mj_inverse with
+                  frictionloss; the nominal model: rated payload rigidly held; in psi)
 pd_gravity        u = K_p (r - psi) - K_v psi' + g(q)      (law (6) plus gravity)
 """
 

@@ -50,8 +50,20 @@ def claim_lines(claims: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _run(scenario: str, law: str, params: Mapping[str, Any]) -> RunResult:
-    over = {f"controller.{k}": v for k, v in params.items()}
+def _run(
+    scenario: str, law: str, params: Mapping[str, Any], period: float | None = None
+) -> RunResult:
+    """scenario run with `law` and params. With `period` (a law taken to the other plant),
+    at that period and with the law's own defaults for every other parameter: none of the
+    scenario file's [controller] values (a `gamma` of (23) is not one of (21))."""
+    over: dict[str, Any] = {}
+    if period is not None:
+        from rimp_arm.scenario import DELETE
+
+        file_keys = load_for_run(scenario, {}, None).data["controller"]
+        over = {f"controller.{k}": DELETE for k in file_keys if k not in ("name", "period")}
+        over["controller.period"] = period
+    over.update({f"controller.{k}": v for k, v in params.items()})
     return run_scenario(load_for_run(scenario, over, law))
 
 
@@ -216,8 +228,9 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
     )
 
     # (d) each plant its own laws
-    hyd4 = _run("painting_line", "mrac_spr", {})
-    ele4 = _run("electric_painting_line", "sampled_proportional", {})
+    # each law at the period it was made for, with its own default parameters
+    hyd4 = _run("painting_line", "mrac_spr", {}, period=0.001)
+    ele4 = _run("electric_painting_line", "sampled_proportional", {}, period=0.05)
     sec4 = _run("painting_line", "sampled_proportional", {})
     ele3 = runs["painting line"]["(21) SPR"]
     model4 = {k: _tool(runs["painting line"][k]) for k in better}  # the model-(4) laws
@@ -232,17 +245,15 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
             f"tool {m['tool_path_rms_mm']:.1f} mm{flag}"
         )
 
-    lag_note = (
-        "(21) follows its reference model (7), which lags r by about b dr/dt by design; (ii) "
-        "aims at r(t + dt) itself"
-    )
     claims.append(
         {
             "claim": "(d1) a model-(4) law does worse on the hydraulic arm than the section-4 "
             "law made for it",
             "holds": bool(_tool(hyd4) > _tool(sec4)),
-            "evidence": f"hydraulic painting_line: (ii) at 50 ms {brief(sec4)}; (21) at 1 ms "
-            f"{brief(hyd4)}. {lag_note}",
+            "evidence": f"hydraulic painting_line: (ii) at 50 ms {brief(sec4)}; (21) at 1 ms, "
+            f"its own defaults, {brief(hyd4)}. (21) treats u as a torque (model (4)); the "
+            "valve current sets a velocity (model (5)), and (21) follows its reference model "
+            "(7), which lags r by about b dr/dt by design",
         }
     )
     claims.append(
@@ -250,10 +261,10 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
             "claim": "(d2) a section-4 law does worse on the electric arm than the model-(4) "
             "laws made for it",
             "holds": bool(_tool(ele4) > best_ele),
-            "evidence": f"electric_painting_line: the best model-(4) law, {best_label}, tool "
-            f"{best_ele:.1f} mm; (21) at 1 ms {brief(ele3)}; (ii) at 50 ms "
-            f"{brief(ele4)}. {lag_note}; on the current-driven arm (ii)'s deadbeat gain K_p/dt "
-            "acts as a stiff proportional gain on the motor angle",
+            "evidence": f"electric_painting_line: (ii) at 50 ms, its own defaults, "
+            f"{brief(ele4)}; the best model-(4) law, {best_label}, tool {best_ele:.1f} mm; "
+            f"(21) {brief(ele3)}. Law (24) treats u as a velocity command (model (5)); on the "
+            "current-driven arm u is a torque, held for 50 ms",
         }
     )
     echo("  section 3 (d) done")

@@ -35,10 +35,11 @@ RECORD = ("qpos", "site_xpos")
 GRIP_DISTANCE_M = 0.1
 #: how the payload a run starts with on the flange is held. "rigid": its mass and inertia
 #: become part of the forearm's (per simulation) and its free body waits, weightless, out
-#: of reach of anything (as cheap as a forearm that carried it rigidly: no weld rows, no
-#: contacts) until it is dropped; "weld": the model's soft weld equality on the free body
-#: (the reference the rigid hold is tested against, tests/test_hold.py). A pick-up always
-#: grips with the weld: the floor carries part of the part while the gripper closes.
+#: of reach of anything (a step within about 10% of a forearm that carried it rigidly: no
+#: weld rows, no contacts) until it is dropped; "weld": the model's soft weld equality on
+#: the free body (the reference the rigid hold is tested against, tests/test_hold.py). A
+#: pick-up always grips with the weld: the floor carries part of the part while the
+#: gripper closes.
 HOLD_MODES = ("rigid", "weld")
 #: where a held payload's free body waits in "rigid" mode (m, world)
 PARK_M = (0.0, 0.0, 1000.0)
@@ -330,8 +331,9 @@ class Simulator:
         self, arm_qpos, params: PlantParams | None = None, payload_at: Sequence[float] | None = None
     ) -> None:
         """All simulations at rest at arm_qpos (rad) with pressures that hold the arm (per
-        simulation, from its payload mass and supply pressure). The payload is welded to the
-        flange, or, with payload_at (m, world), released and resting there (for pick-up)."""
+        simulation, from its payload mass and supply pressure). The payload is held on the
+        flange (rigidly or by the weld, per `hold`), or, with payload_at (m, world), released
+        and resting there (for pick-up)."""
         self.batch.reset(keyframe=self.model.key("home").id)
         if self.held.any():  # the forearm's own inertial again
             was = np.flatnonzero(self.held)
