@@ -916,15 +916,20 @@ def load_for_run(
         except ValueError as exc:
             raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
         cls = REGISTRY[controller]
-        for key in raw.get("controller", {}):
-            if (
-                key not in ("name", "period")
-                and key not in cls.params
-                and f"controller.{key}" not in overrides
-            ):
+        table = raw.get("controller", {})
+        other = table.get("name") != controller  # the file's values are another law's
+        for key in table:
+            if key in ("name", "period") or f"controller.{key}" in overrides:
+                continue
+            if key not in cls.params:
                 overrides[f"controller.{key}"] = DELETE
                 if note:
                     note(f"note: ignoring [controller].{key} (not a parameter of {controller})")
+            elif other and note:  # the same name may mean something else in another law
+                note(
+                    f"note: keeping [controller].{key} = {table[key]!r} of {table.get('name')} "
+                    f"for {controller} ({cls.params[key].doc})"
+                )
         overrides["controller.name"] = controller
     return load(scenario, overrides)
 
