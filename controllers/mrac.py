@@ -395,10 +395,15 @@ class MracSPR(ModelReferenceLaw):
     }
 
     @classmethod
+    def _joint_value(cls, p: Mapping[str, Any], key: str, j: int) -> float:
+        """Joint j's value of parameter key in a (validated) parameter table."""
+        v = p.get(key, cls.params[key].default)
+        return float(v[j] if isinstance(v, list) else v)
+
+    @classmethod
     def _polys(cls, p: Mapping[str, Any], j: int) -> tuple[np.ndarray, np.ndarray, str]:
         def get(key):
-            v = p.get(key, cls.params[key].default)
-            return float(v[j] if isinstance(v, list) else v)
+            return cls._joint_value(p, key, j)
 
         a, b = get("a"), get("b")
         return np.array([get("h1"), get("h0")]), np.array([1.0, b / a, 1.0 / a]), spr_range(a, b)
@@ -459,8 +464,7 @@ class MracSPRIntegral(MracSPR):
     @classmethod
     def _polys(cls, p, j):
         def get(key):
-            v = p.get(key, cls.params[key].default)
-            return float(v[j] if isinstance(v, list) else v)
+            return cls._joint_value(p, key, j)
 
         a, b, ai = get("a"), get("b"), get("a_i")
         num = np.array([get("h1"), get("h0"), get("h_i")])

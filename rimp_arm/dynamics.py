@@ -18,9 +18,7 @@ class ArmDynamics:
     (`rigid_payload_model`): the controller's model, not the simulated plant (whose payload
     may differ, be dropped or picked up)."""
 
-    def __init__(
-        self, model: Any, plant: Any, nsim: int, payload_mass: float | None = None
-    ) -> None:
+    def __init__(self, model: Any, plant: Any, payload_mass: float | None = None) -> None:
         if plant.name != "electric":
             raise ValueError(
                 f"a computed-torque baseline needs the arm's rigid-body model; the {plant.name!r} "

@@ -90,7 +90,7 @@ PAYLOAD_EVENTS: dict[str, EventType] = {
 
 class Plant:
     """Base class of a plant. Subclasses set the class attributes and implement
-    `load_model`, `reset` and (optionally) extend `events`."""
+    `load_model`, and (optionally) override `reset` and extend `events`."""
 
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
@@ -135,8 +135,20 @@ class Plant:
         payload_at: Sequence[float] | None,
     ) -> None:
         """Every simulation at rest at arm_qpos (rad), held there, with its own values of
-        `per_sim_params` (key -> (nsim,) array)."""
-        raise NotImplementedError
+        `per_sim_params` (key -> (nsim,) array): payload mass (kg), and supply pressure (Pa)
+        where the plant has one; the compiled values where a key is not given."""
+        from rimp_arm.sim import PlantParams
+
+        params = None
+        if values:
+            mass = values.get("payload_mass", np.full(sim.nsim, sim.model.body_mass[sim.payload]))
+            supply = values.get("supply_pressure")
+            if supply is None and len(sim.compiled_supply):
+                supply = np.full(sim.nsim, sim.compiled_supply[0])
+            params = PlantParams(
+                None if supply is None else np.asarray(supply, float), np.asarray(mass, float)
+            )
+        sim.reset(arm_qpos, params, payload_at=payload_at)
 
     def psi_scale(self, model: Any) -> np.ndarray:
         """psi / joint angle per joint (3,): 1 where the encoder is on the joint, the gear

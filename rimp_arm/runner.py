@@ -590,7 +590,7 @@ def setup(
     if ctrl.needs_model:  # a centralised baseline: the engine lends it the arm's dynamics
         from rimp_arm.dynamics import ArmDynamics
 
-        ctrl.attach(ArmDynamics(model, plant, nsim))
+        ctrl.attach(ArmDynamics(model, plant))
     ctx = RunContext(
         scn, model, sim, ctrl, reference, float(lsb[0]), n, plant, list(scenarios), lsb, scale
     )
@@ -624,7 +624,7 @@ class Episode:
         self.acc = Metrics(ctx, self.total, self.nint, self.r_grid, tool_grid)
         self.sinks, self.started = sinks, []
         self.k = 0
-        self.scale = None if np.all(ctx.psi_scale == 1.0) else ctx.psi_scale
+        self.scale = self.acc.scale  # None where psi is the joint angle itself
         self.psi = self._read_encoders()
         self.ok = True
         # physics steps per rollout call: ~0.2 s of work per call whatever nsim (about

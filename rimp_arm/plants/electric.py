@@ -7,7 +7,7 @@ pick-up; payload mass per simulation."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -18,7 +18,6 @@ from rimp_arm.model import (
     load_model,
 )
 from rimp_arm.plant import PAYLOAD_EVENTS, PayloadLimits, Plant, register
-from rimp_arm.sim import PlantParams, Simulator
 
 #: the payload: up to 3 x the rated 2.5 kg; a released one starts within 1.2 m of the waist
 PAYLOAD = PayloadLimits(ELECTRIC_RATED_PAYLOAD_KG, ELECTRIC_PAYLOAD_HALF_SIZE_M[2], 1.2, 1.5)
@@ -61,15 +60,3 @@ class ElectricArm(Plant):
     def command_scale(self, model: Any) -> np.ndarray:
         # u = +-1 is the peak torque the amplifier is allowed (ctrlrange, N m)
         return np.array([model.actuator(j).ctrlrange[1] for j in self.joints])
-
-    def reset(
-        self,
-        sim: Simulator,
-        arm_qpos: np.ndarray,
-        values: Mapping[str, np.ndarray],
-        payload_at: Sequence[float] | None,
-    ) -> None:
-        params = None
-        if "payload_mass" in values:
-            params = PlantParams(None, np.asarray(values["payload_mass"], float))
-        sim.reset(arm_qpos, params, payload_at=payload_at)

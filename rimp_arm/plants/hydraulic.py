@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -26,7 +26,7 @@ from rimp_arm.plant import (
     Plant,
     register,
 )
-from rimp_arm.sim import PlantParams, Simulator
+from rimp_arm.sim import Simulator
 
 
 def _supply_step(sim: Simulator, ev: Mapping[str, Any], ids: np.ndarray) -> None:
@@ -128,20 +128,3 @@ class HydraulicArm(Plant):
             supply_pressure=plant.get("supply_pressure"),
             payload_mass=plant.get("payload_mass"),
         )
-
-    def reset(
-        self,
-        sim: Simulator,
-        arm_qpos: np.ndarray,
-        values: Mapping[str, np.ndarray],
-        payload_at: Sequence[float] | None,
-    ) -> None:
-        params = None
-        if values:
-            n = sim.nsim
-            mass = values.get("payload_mass", np.full(n, sim.model.body_mass[sim.payload]))
-            supply = values.get("supply_pressure")
-            if supply is None:
-                supply = np.full(n, sim.compiled_supply[0])
-            params = PlantParams(supply_pressure=np.asarray(supply, float), payload_mass=mass)
-        sim.reset(arm_qpos, params, payload_at=payload_at)
