@@ -32,8 +32,10 @@ HYDRAULIC_SCENES = {
     "rimp1000": SCENE_XML,
     "rimp1000_rated60": MODELS_DIR / "rimp1000" / "scene_rated60.xml",
 }
+#: the default hydraulic arm (`[scenario] model` when not given)
+DEFAULT_VARIANT = "rimp1000"
 #: older name of the default hydraulic arm, still accepted
-ALIASES = {"hydraulic": "rimp1000"}
+ALIASES = {"hydraulic": DEFAULT_VARIANT}
 #: the electric d-c motor arm (PUMA 560 joints 1-3 data, models/electric_arm/README.md)
 ELECTRIC_SCENE_XML = MODELS_DIR / "electric_arm" / "scene.xml"
 VARIANTS = (*HYDRAULIC_SCENES, "electric")
@@ -111,6 +113,8 @@ class Sizing:
     of one class leaks in proportion, model README) unless null_leakage_scale is given."""
 
     area_scale: float | None = None  # piston areas (cylinders), displacement (motor)
+    #: areas and rated flow together: a bigger (or smaller) actuator of the same speed
+    actuator_scale: float | None = None
     bulk_modulus: float | None = None  # Pa, the barrel's oil
     hose_bulk_modulus: float | None = None  # Pa, oil in a hose with its wall compliance
     hose_volume_scale: float | None = None
@@ -124,6 +128,7 @@ class Sizing:
     #: [plant] key -> (what is allowed, check)
     KEYS = {
         "area_scale": "a factor in [0.05, 50] of the piston areas and motor displacement",
+        "actuator_scale": "a factor in [0.05, 50] of the areas and the rated flow together",
         "bulk_modulus": "a modulus in Pa in [1e8, 2.5e9] (the barrel's oil)",
         "hose_bulk_modulus": "a modulus in Pa in [1e7, 2.5e9] (oil in a hose)",
         "hose_volume_scale": "a factor in [0, 100] of the hose volumes",
@@ -136,6 +141,7 @@ class Sizing:
     }
     RANGES = {
         "area_scale": (0.05, 50.0),
+        "actuator_scale": (0.05, 50.0),
         "bulk_modulus": (1e8, 2.5e9),
         "hose_bulk_modulus": (1e7, 2.5e9),
         "hose_volume_scale": (0.0, 100.0),
@@ -183,6 +189,7 @@ class Sizing:
 # a scaled config key: Sizing field -> the plugin keys it multiplies
 _SCALED = {
     "area_scale": ("area_a", "area_b"),
+    "actuator_scale": ("area_a", "area_b", "rated_flow", "null_leakage"),
     "hose_volume_scale": ("hose_volume_a", "hose_volume_b"),
     "rated_flow_scale": ("rated_flow", "null_leakage"),
     "spool_bandwidth_scale": ("spool_bandwidth",),
@@ -214,8 +221,8 @@ def apply_sizing(root: mjcf.RootElement, sizing: Sizing) -> None:
         for field_name, keys in _SCALED.items():
             if field_name not in given:
                 continue
-            if field_name == "rated_flow_scale" and "null_leakage_scale" in given:
-                keys = ("rated_flow",)
+            if "null_leakage_scale" in given and field_name != "null_leakage_scale":
+                keys = tuple(k for k in keys if k != "null_leakage")
             for key in keys:
                 if key == "area_b" and "area_b" not in file_values:
                     continue  # a symmetric motor: area_b follows area_a

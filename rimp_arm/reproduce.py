@@ -41,8 +41,20 @@ JOINTS = ("waist", "shoulder", "elbow")
 VERY_RARELY = 0.95  # "very rarely exceeded one bit": at least 95% of instants within 1 LSB
 
 
-def _run(scenario: str, controller: str, params: Mapping[str, Any], quick: bool) -> RunResult:
+#: the payload experiment repeated on the soft variant, at its own rated payload
+VARIANT = "rimp1000_rated60"
+VARIANT_CONDITIONS = ("payload change", "payload pickup")
+
+
+def _run(
+    scenario: str,
+    controller: str,
+    params: Mapping[str, Any],
+    quick: bool,
+    extra: Mapping[str, Any] | None = None,
+) -> RunResult:
     overrides: dict[str, Any] = {f"controller.{k}": v for k, v in params.items()}
+    overrides.update(extra or {})
     if quick:
         overrides["scenario.duration"] = 8.0
     return run_scenario(load_for_run(scenario, overrides, controller))
@@ -302,35 +314,33 @@ def _table_convergence(quick: bool) -> dict[str, Any]:
     return {"duration": duration, "blocks": blocks}
 
 
-def _payload_experiment(metrics: Mapping[str, Mapping[str, Any]], runs) -> list[str]:
-    """The rated-payload drop and pick-up, per law: errors before and after, the plant's
-    velocity gain empty vs rated (step responses at `home`), and how far (ii) moved K_p."""
-    from rimp_arm.model import RATED_PAYLOAD_KG, load_model
+def _payload_tables(arm: str, runs: Mapping[str, Mapping[str, RunResult]]) -> list[str]:
+    """One arm's payload experiment: the plant's velocity gain empty vs rated (steps of
+    +-0.3 at `home`), and per law the errors before -> after the drop and the pick-up."""
+    from rimp_arm.model import RATED_PAYLOAD, load_model
     from rimp_arm.sizing import velocity_gains
 
-    empty = velocity_gains(load_model(payload_mass=1e-6), currents=(0.3, -0.3))
-    rated = velocity_gains(load_model(payload_mass=RATED_PAYLOAD_KG), currents=(0.3, -0.3))
+    rated_kg = RATED_PAYLOAD[arm]
+    empty = velocity_gains(load_model(arm, payload_mass=1e-6), currents=(0.3, -0.3))
+    rated = velocity_gains(load_model(arm, payload_mass=rated_kg), currents=(0.3, -0.3))
     lines = [
-        "## Payload experiment: the rated payload dropped and picked up",
-        "",
-        f"Velocity gain of model (5) measured on the plant (steps of +-0.3 from the holding "
-        f"currents at `home`), empty -> rated {RATED_PAYLOAD_KG:g} kg (rad/s per unit current):",
+        f"Velocity gain of model (5) measured on `{arm}` (steps of +-0.3 from the holding "
+        f"currents at `home`), empty -> rated {rated_kg:g} kg (rad/s per unit current):",
         "",
         "| joint | up (+0.3) | down (-0.3) |",
         "|---|---|---|",
     ]
+    change = []
     for j in JOINTS:
         cells = []
         for u in (0.3, -0.3):
             a, b = empty[(j, u)].gain, rated[(j, u)].gain
-            cells.append(f"{a:.3f} -> {b:.3f} ({100 * (b / a - 1):+.0f}%)")
+            change.append(abs(b / a - 1))
+            cells.append(f"{a:.3f} -> {b:.3f} ({100 * (b / a - 1):+.1f}%)")
         lines.append(f"| {j} | {cells[0]} | {cells[1]} |")
     lines += [
         "",
-        "Per law, the fraction of sampling instants within 1 LSB and the max |error| in the "
-        "window before -> after the event (waist / shoulder / elbow); for (ii) also K_p just "
-        "before the event and at the end of the window after it (the gain the adaptation "
-        "found, relative to its value before).",
+        f"The rated payload moves the velocity gain by at most {100 * max(change):.1f}%.",
         "",
         "| event | law | within 1 LSB before -> after (%) | max abs error before -> after "
         "(LSB) | (ii) K_p after / before |",
@@ -338,7 +348,8 @@ def _payload_experiment(metrics: Mapping[str, Mapping[str, Any]], runs) -> list[
     ]
     for cond in ("payload change", "payload pickup"):
         for label, _, _ in LAWS:
-            m = metrics[cond][label]
+            r = runs[cond][label]
+            m = r.metrics
             ev = m["events"][0]
             b, a = ev["before"], ev["after"]
             if not b.get("n") or not a.get("n"):
@@ -354,13 +365,40 @@ def _payload_experiment(metrics: Mapping[str, Mapping[str, Any]], runs) -> list[
                 + "/".join(f"{x:.1f}" for x in a["max_abs_error_lsb"])
             )
             kp = "-"
-            r = runs[cond][label]
             if label == "(ii) (24)+(23)" and "kp" in r.internals:
                 k_before = r.internals["kp"][0, r.t <= ev["t"]][-1]
                 k_after = r.internals["kp"][0, r.t <= ev["t"] + m["window_s"]][-1]
                 kp = " / ".join(f"{x:.2f}" for x in k_after / k_before)
             lines.append(f"| {ev['type']} {ev['t']:g} s | {label} | {within} | {mx} | {kp} |")
     return lines + [""]
+
+
+def _payload_experiment(
+    metrics: Mapping[str, Mapping[str, Any]], runs, variant_runs=None
+) -> list[str]:
+    """The rated payload dropped and picked up, on the default arm and on the variant: per
+    law, the fraction within 1 LSB and the max |error| in the window before -> after the
+    event, and how far (ii) moved K_p (the gain the adaptation found, relative to before)."""
+    from rimp_arm.model import DEFAULT_VARIANT
+
+    lines = [
+        "## Payload experiment: the rated payload dropped and picked up",
+        "",
+        "Per law, the fraction of sampling instants within 1 LSB and the max |error| in the "
+        "window before -> after the event (waist / shoulder / elbow); for (ii) also K_p just "
+        "before the event and at the end of the window after it, relative to before. On the "
+        "paper's stiff arm the payload hardly changes the plant (the physics of a stiff "
+        "valve-driven arm bounds it, model README 'Sizing'): there the experiment shows that "
+        "nothing is lost, not that the adaptation has work to do. The same experiment on the "
+        f"soft `{VARIANT}` at its rated payload shows a payload that does change the gain.",
+        "",
+        f"### `{DEFAULT_VARIANT}`",
+        "",
+        *_payload_tables(DEFAULT_VARIANT, runs),
+    ]
+    if variant_runs is not None:
+        lines += [f"### `{VARIANT}`", "", *_payload_tables(VARIANT, variant_runs)]
+    return lines
 
 
 def _summary_of_identify(quick: bool) -> dict[str, Any]:
@@ -383,13 +421,25 @@ def _run_jobs(jobs: Mapping[Any, tuple], workers: int | None) -> dict[Any, Any]:
         _close(client, cluster)
 
 
+def _map_section(out: Path, quick: bool, workers: int | None) -> tuple[list[str], dict]:
+    """The boundary map's report lines and its cells and verdicts (rimp_arm.boundary); its
+    sweep table goes to out/boundary/results.parquet. The map always runs on a Dask cluster
+    (the sweep's), of `workers` processes or one per core."""
+    from rimp_arm.boundary import map_plot, report_lines, run_map
+
+    bm = run_map(quick, workers=workers or None, out=out / "boundary")
+    blob = {"cells": bm.cells, "verdicts": bm.verdicts, "duration_s": bm.duration_s}
+    return report_lines(bm, map_plot(bm, out)), blob
+
+
 def reproduce(
     out: Path, quick: bool = False, echo=print, workers: int = 0, section: str = "all"
 ) -> dict[str, Any]:
     """Run every law in every condition, one after another here (workers = 0), or in
     parallel on the sweeps' Dask LocalCluster with `workers` processes (None: one per core);
     write report.md, metrics.json and PNGs into out. The report is the same either way.
-    section: "4" (the hydraulic arm's sampled-data laws), "3" (the model-reference laws on
+    section: "4" (the hydraulic arm's sampled-data laws), "map" (where they hold,
+    `rimp_arm.boundary`, on the sweep's cluster), "3" (the model-reference laws on
     the electric arm, `rimp_arm.reproduce3`, in this process) or "all"."""
     out.mkdir(parents=True, exist_ok=True)
     s3 = None
@@ -406,11 +456,25 @@ def reproduce(
         blob3 = {"quick": quick, "section3": {"claims": s3["claims"], "results": s3["results"]}}
         (out / "metrics.json").write_text(json.dumps(blob3, indent=2, allow_nan=True) + "\n")
         return blob3
+    if section == "map":
+        map_lines, boundary = _map_section(out, quick, workers)
+        lines = ["# rimp-arm: where the sampled laws hold", "", *map_lines]
+        lines += [f"Command: `rimp-arm reproduce --section map{' --quick' if quick else ''}`.", ""]
+        (out / "report.md").write_text("\n".join(lines))
+        blob_map = {"quick": quick, "boundary": boundary}
+        (out / "metrics.json").write_text(json.dumps(blob_map, indent=2, allow_nan=True) + "\n")
+        return blob_map
     jobs: dict[Any, tuple] = {
         (cond, label): (_run, scenario, ctrl, params, quick)
         for cond, scenario in CONDITIONS.items()
         for label, ctrl, params in LAWS
     }
+    from rimp_arm.model import RATED_PAYLOAD
+
+    on_variant = {"scenario.model": VARIANT, "plant.payload_mass": RATED_PAYLOAD[VARIANT]}
+    for cond in VARIANT_CONDITIONS:
+        for label, ctrl, params in LAWS:
+            jobs[(VARIANT, cond, label)] = (_run, CONDITIONS[cond], ctrl, params, quick, on_variant)
     jobs["table"] = (_table_convergence, quick)
     jobs["identify"] = (_summary_of_identify, quick)
     done = _run_jobs(jobs, workers)
@@ -425,6 +489,10 @@ def reproduce(
             metrics[cond][label] = r.metrics
             events[cond] = r.metrics["events"]
             echo(f"  {cond:15s} {label:20s} within 1 LSB {_fmt3(r.metrics, 'within_1lsb', 100)} %")
+    variant = {
+        cond: {label: done[(VARIANT, cond, label)] for label, _, _ in LAWS}
+        for cond in VARIANT_CONDITIONS
+    }
     claims = evaluate_claims(metrics)
     slow = done["table"]
     ident = done["identify"]
@@ -432,27 +500,38 @@ def reproduce(
     from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD_KG, load_model
     from rimp_arm.sizing import hydraulic_modes
 
+    half = RATED_PAYLOAD_KG / 2
     modes = {
         kg: hydraulic_modes(load_model(payload_mass=kg), HOME_QPOS)[0]  # lowest first
-        for kg in (20.0, RATED_PAYLOAD_KG)
+        for kg in (half, RATED_PAYLOAD_KG)
     }
+    nyquist = 0.5 / 0.05
+    low = min(m.simulated_hz for m in modes.values())
+    premise = (
+        f"{low / nyquist:.1f}x the {nyquist:g} Hz Nyquist frequency of the 50 ms sampling, "
+        "as the paper's premise (model (5), time constants of 1-2 ms) needs"
+        if low >= nyquist
+        else f"below the {nyquist:g} Hz Nyquist frequency of the 50 ms sampling, where the "
+        "paper's premise (model (5), time constants of 1-2 ms) does not hold"
+    )
 
     lines = [
         "# rimp-arm: reproduction of the paper's section-4 claims",
         "",
-        f"{'Quick version (8 s runs). ' if quick else ''}Plant: the RIMP-1000-class arm of "
-        "`models/rimp1000` with its README parameters (not tuned for this report); 12-bit "
-        "encoders (1 LSB = 1.534 mrad); sampling period 50 ms; physics 1 kHz. Errors are "
-        "r(t_k) minus the encoder reading at the sampling instants, in LSB. Per-joint columns "
-        "are waist / shoulder / elbow; 'after settle' excludes the first second.",
+        f"{'Quick version (8 s runs). ' if quick else ''}Plant: the RIMP-1000 arm of "
+        "`models/rimp1000` (`rimp1000`) with its README parameters (fixed before any law was "
+        "run, not tuned for this report); 12-bit encoders (1 LSB = 1.534 mrad); sampling "
+        "period 50 ms; physics 1 kHz. Errors are r(t_k) minus the encoder reading at the "
+        "sampling instants, in LSB. Per-joint columns are waist / shoulder / elbow; 'after "
+        "settle' excludes the first second.",
         "",
-        f"The actuators are sized for the rated payload of {RATED_PAYLOAD_KG:g} kg (static load "
-        "pressure about half the supply in the worst pose, model README 'Sizing'). Their "
-        "lowest oil-column mode (shoulder and elbow together) is "
-        f"{modes[20.0].simulated_hz:.1f} Hz (damping {modes[20.0].simulated_zeta:.2f}) at "
-        f"`home` with 20 kg and {modes[RATED_PAYLOAD_KG].simulated_hz:.1f} Hz with "
-        f"{RATED_PAYLOAD_KG:g} kg: below the 10 Hz Nyquist frequency of the 50 ms sampling, "
-        "where the paper's premise (model (5), time constants of 1-2 ms) does not hold.",
+        f"The actuators are sized stiff, as the paper describes its arm (rated payload "
+        f"{RATED_PAYLOAD_KG:g} kg, model README 'Sizing'). Their lowest oil-column mode is "
+        f"{modes[half].simulated_hz:.1f} Hz (damping {modes[half].simulated_zeta:.2f}) at "
+        f"`home` with {half:g} kg and {modes[RATED_PAYLOAD_KG].simulated_hz:.1f} Hz with "
+        f"{RATED_PAYLOAD_KG:g} kg: {premise}. The soft arm sized for 60 kg "
+        f"(`{VARIANT}`) is where the laws stop holding: the payload experiment below is "
+        "repeated on it, and the last section maps the boundary between the two.",
         "",
         "Conditions: " + "; ".join(f"**{c}** = `{s}`" for c, s in CONDITIONS.items()) + ".",
         "",
@@ -493,7 +572,7 @@ def reproduce(
                 f"{_fmt3(m, 'max_abs_error_lsb', f='.2f')} | {_fmt3(m, 'rms_error_lsb', f='.2f')} "
                 f"| {m['tool_path_rms_mm']:.2f} | {evs} |"
             )
-    lines += [""] + _payload_experiment(metrics, runs)
+    lines += [""] + _payload_experiment(metrics, runs, variant)
     lines += [
         "## Conceptual model (3)/(5) along the painting path",
         "",
@@ -521,6 +600,11 @@ def reproduce(
     lines += [""]
     if s3 is not None:
         lines += s3_lines
+    boundary = None
+    if section == "all":
+        echo("  the boundary map (on the sweep machinery)")
+        map_lines, boundary = _map_section(out, quick, workers)
+        lines += map_lines
     lines += [
         "Every metric: `metrics.json`. Command: `rimp-arm reproduce"
         + (" --quick" if quick else "")
@@ -539,6 +623,8 @@ def reproduce(
     }
     if s3 is not None:
         blob["section3"] = {"claims": s3["claims"], "results": s3["results"]}
+    if boundary is not None:
+        blob["boundary"] = boundary
     (out / "metrics.json").write_text(json.dumps(blob, indent=2, allow_nan=True) + "\n")
     return blob
 
@@ -612,10 +698,11 @@ def add_parsers(sub) -> None:
     )
     r.add_argument(
         "--section",
-        choices=("3", "4", "all"),
+        choices=("3", "4", "map", "all"),
         default="all",
         help="3: the model-reference laws on the electric arm; 4: the sampled-data laws on "
-        "the hydraulic arm; all (default): both",
+        "the hydraulic arm; map: where the sampled laws hold (the hydraulic arm re-sized x "
+        "sampling period x payload, on the sweep machinery); all (default): all three",
     )
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=cmd_reproduce)

@@ -198,19 +198,30 @@ def lowest_mode_on_paths(
 ) -> tuple[float, tuple[float, ...]]:
     """The lowest analytic oil-column mode (Hz) over the poses of the bundled paths (every
     dt s), and the pose (rad) where it is lowest."""
+    low, pose, _ = modes_on_paths(model, scenarios, dt)
+    return low, pose
+
+
+def modes_on_paths(
+    model: mujoco.MjModel, scenarios: Iterable[str] = SIZING_SCENARIOS, dt: float = 0.25
+) -> tuple[float, tuple[float, ...], float]:
+    """(lowest mode (Hz), the pose (rad) where it is lowest, highest mode (Hz)): the
+    analytic oil-column modes over the poses of the paths (every dt s). The highest decides
+    whether the physics step resolves the plant (`rimp_arm.boundary`)."""
     import scipy.linalg
 
     d = mujoco.MjData(model)
     poses = np.concatenate([path_samples(s, dt=dt)[0] for s in scenarios])
-    best = (np.inf, ())
+    best, high = (np.inf, ()), 0.0
     for q in np.unique(np.round(poses, 3), axis=0):
         mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
         set_arm_pose(model, d, q)
         w2 = scipy.linalg.eigh(np.diag(hydraulic_stiffness(model, d)), arm_inertia(model, d))[0]
-        f = float(np.sqrt(w2[0]) / (2 * np.pi))
-        if f < best[0]:
-            best = (f, tuple(float(x) for x in q))
-    return best
+        f = np.sqrt(w2) / (2 * np.pi)
+        high = max(high, float(f[-1]))
+        if f[0] < best[0]:
+            best = (float(f[0]), tuple(float(x) for x in q))
+    return best[0], best[1], high
 
 
 def _free_response(model: mujoco.MjModel, qpos, phi: np.ndarray, mass: np.ndarray, nstep=800):

@@ -120,7 +120,15 @@ def test_reproduce_quick_writes_report(tmp_path):
     }
     assert len(blob["results"]["combined"]) == 8
     pngs = list(out.glob("*.png"))
-    assert len(pngs) == 7 and all(p.stat().st_size > 10_000 for p in pngs)
+    assert len(pngs) == 8 and all(p.stat().st_size > 10_000 for p in pngs)
+    # the boundary map: every law judged on its cells, on the sweep's table
+    verdicts = blob["boundary"]["verdicts"]
+    assert set(verdicts) == {"(i) (22)+(23)", "(ii) (24)+(23)", "fixed-gain (24)"}
+    assert len(blob["boundary"]["cells"]) == 3 * 4 * 2  # laws x sizings x periods (quick)
+    assert "## Where the sampled laws hold" in report and "boundary_map.png" in report
+    assert (out / "boundary" / "results.parquet").is_file()
+    # the payload experiment on both arms
+    assert "### `rimp1000`" in report and "### `rimp1000_rated60`" in report
     assert "within 1 LSB" in p.stdout
     # section 3: the electric arm's claims, each judged, in the report and on stdout
     s3 = blob["section3"]

@@ -1,0 +1,109 @@
+"""The actuator sizing keys ([plant] / --set / rimp_arm.model.Sizing): each one changes the
+compiled plugin config as its description says (checked against the model file's numbers,
+per valve), they compose, they are validated with the scenario's error style, and the
+laws' nominal gains follow the sized plant."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from rimp_arm.model import Sizing, load_model, valve_params
+from rimp_arm.scenario import ScenarioError
+
+BASE = {p.actuator: p for p in valve_params(load_model("rimp1000"))}
+
+
+def sized(**keys) -> dict:
+    return {p.actuator: p for p in valve_params(load_model("rimp1000", sizing=Sizing(**keys)))}
+
+
+@pytest.mark.parametrize(
+    ("keys", "expect"),
+    [
+        ({"area_scale": 2.0}, {"area_a": 2, "area_b": 2, "rated_flow": 1, "null_leakage": 1}),
+        ({"rated_flow_scale": 3.0}, {"rated_flow": 3, "null_leakage": 3, "area_a": 1}),
+        (
+            {"rated_flow_scale": 3.0, "null_leakage_scale": 0.5},
+            {"rated_flow": 3, "null_leakage": 0.5},
+        ),
+        (
+            {"actuator_scale": 2.0},
+            {"area_a": 2, "area_b": 2, "rated_flow": 2, "null_leakage": 2, "bulk_modulus": 1},
+        ),
+        # scales compose: areas 2 x 1.5, flow 2 x 0.5 (and the null leakage with it)
+        (
+            {"actuator_scale": 2.0, "area_scale": 1.5, "rated_flow_scale": 0.5},
+            {"area_a": 3, "rated_flow": 1, "null_leakage": 1},
+        ),
+        ({"hose_volume_scale": 4.0}, {"hose_volume_a": 4, "hose_volume_b": 4}),
+        ({"spool_bandwidth_scale": 0.5}, {"spool_bandwidth": 0.5}),
+        ({"leakage_scale": 10.0}, {"leakage": 10}),
+        ({"seal_damping_scale": 3.0}, {"seal_damping": 3}),
+    ],
+)
+def test_scale_keys_multiply_every_valve(keys, expect):
+    new = sized(**keys)
+    for field, want in expect.items():
+        for a, p in new.items():
+            base = getattr(BASE[a], field)
+            assert getattr(p, field) == pytest.approx(want * base, rel=1e-12), (keys, field, a)
+    # negative control: every key changes something, on some valve
+    assert any(
+        getattr(new[a], f) != getattr(BASE[a], f) for a in BASE for f in expect if expect[f] != 1
+    )
+
+
+def test_replaced_keys_set_every_valve():
+    new = sized(bulk_modulus=1.2e9, hose_bulk_modulus=0.3e9, overlap=0.02)
+    for p in new.values():
+        assert (p.bulk_modulus, p.hose_bulk_modulus, p.overlap) == (1.2e9, 0.3e9, 0.02)
+    # negative control: the unsized model is not already there
+    assert all(p.bulk_modulus != 1.2e9 for p in BASE.values())
+
+
+def test_actuator_scale_keeps_speed_and_stiffens():
+    """actuator_scale: v = Q/A unchanged, the oil-column stiffness k = A^2 (per chamber
+    compliance) rises (areas and barrel volumes scale, the hoses do not)."""
+    new = sized(actuator_scale=2.0)
+    for a, p in new.items():
+        b = BASE[a]
+        assert p.rated_flow / p.area_a == pytest.approx(b.rated_flow / b.area_a, rel=1e-12)
+        ka = p.chamber_stiffness(p.dead_volume_a, 0.0)[0] * p.area_a**2
+        kb = b.chamber_stiffness(b.dead_volume_a, 0.0)[0] * b.area_a**2
+        assert ka > 3.9 * kb
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("area_scale", -1.0), ("actuator_scale", 0.0), ("overlap", 0.5), ("bulk_modulus", "x")],
+)
+def test_bad_sizing_value_names_file_key_and_range(key, value):
+    from rimp_arm.runner import load_for_run
+
+    with pytest.raises(ScenarioError) as e:
+        load_for_run("painting_line", {f"plant.{key}": value}, None)
+    msg = str(e.value)
+    assert "painting_line.toml" in msg and key in msg and Sizing.KEYS[key] in msg
+
+
+def test_electric_arm_refuses_sizing():
+    from rimp_arm.runner import load_for_run
+
+    with pytest.raises(ScenarioError, match="actuator_scale"):
+        load_for_run("electric_painting_line", {"plant.actuator_scale": 2.0}, None)
+
+
+def test_nominal_gain_follows_the_sized_plant():
+    """fixed_p's default K_p is 1/g measured on the plant it runs on: a bigger valve on the
+    same cylinder (rated_flow_scale 2) doubles g about, so K_p halves about."""
+    from rimp_arm.plants.hydraulic import nominal_kp
+
+    base = nominal_kp("rimp1000", None)
+    fast = nominal_kp("rimp1000", Sizing(rated_flow_scale=2.0))
+    for a, b in zip(base, fast, strict=True):
+        assert 0.4 < b / a < 0.6, (base, fast)
+    same = nominal_kp("rimp1000", Sizing(actuator_scale=2.0))  # same speed: same gain
+    for a, b in zip(base, same, strict=True):
+        assert math.isclose(a, b, rel_tol=0.05), (base, same)
