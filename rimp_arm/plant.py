@@ -101,6 +101,9 @@ class Plant:
     events: ClassVar[Mapping[str, EventType]] = PAYLOAD_EVENTS
     #: [plant] keys whose value may differ per simulation of one batch
     per_sim_params: ClassVar[tuple[str, ...]] = ("payload_mass",)
+    #: [plant] keys that compile into the model (the actuator sizing): they may differ per
+    #: simulation of a run too, the runner giving each set of values its own batch
+    model_params: ClassVar[tuple[str, ...]] = ()
     #: what ctrl is, for logs ("valve_current", normalised)
     command: ClassVar[tuple[str, str]] = ("command", "actuator control")
     #: what actuator_force is, for logs

@@ -9,6 +9,7 @@ import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -632,6 +633,8 @@ class Episode:
         self.acc = Metrics(ctx, self.total, self.nint, self.r_grid, tool_grid)
         self.sinks, self.started = sinks, []
         self.k = 0
+        #: run_scenario's result after a KeyboardInterrupt with keep_partial
+        self.interrupted_result: RunResult | None = None
         self.scale = self.acc.scale  # None where psi is the joint angle itself
         self.psi = self._read_encoders()
         self.ok = True
@@ -775,6 +778,108 @@ def run_scenario(
     and note a failing output in metrics["problems"] instead of raising (the CLI)."""
     if isinstance(scn, Scenario):
         scn = [scn] * scn["scenario"]["nsim"]
+    groups = model_groups(scn)
+    if len(groups) > 1:
+        if sinks:
+            raise ScenarioError(
+                f"{scn[0].path}: outputs (logs, plots) need one model for all simulations; "
+                f"these run on {len(groups)} (the sizing keys differ): run them one at a time"
+            )
+        parts, done = [], 0
+        for ids in groups:
+            part = None
+            if progress is not None:
+                share, before = len(ids) / len(scn), done / len(scn)
+                part = lambda f, b=before, w=share: progress(b + w * f)  # noqa: E731
+            ep = _run_episode([scn[i] for i in ids], (), part, nthread, wrap_controller)
+            done += len(ids)
+            parts.append((ids, ep.acc, ep.finish()))
+        return _merge_groups(parts, len(scn))
+    ep = _run_episode(scn, sinks, progress, nthread, wrap_controller, keep_partial)
+    if ep.interrupted_result is not None:
+        return ep.interrupted_result
+    return ep.finish(raise_sink_errors=not keep_partial)
+
+
+def model_groups(scenarios: Sequence[Scenario]) -> list[np.ndarray]:
+    """The simulations (indices) that share one compiled model: equal values of the plant's
+    `model_params` (the sizing keys), in order of first appearance."""
+    keys: dict[str, list[int]] = {}
+    for i, scn in enumerate(scenarios):
+        plant = get_plant(scn["scenario"]["model"])
+        key = repr([scn["scenario"]["model"], *(scn["plant"].get(k) for k in plant.model_params)])
+        keys.setdefault(key, []).append(i)
+    return [np.array(ids) for ids in keys.values()]
+
+
+def _merge_groups(parts: list[tuple[np.ndarray, Metrics, RunResult]], nsim: int) -> RunResult:
+    """One RunResult from runs of the groups of `model_groups`, in the simulations' order:
+    per_sim[i] is the group's own (a single run's figures), the pooled metrics are those of
+    one batch holding them all (the groups' accumulators joined). A group that diverged
+    early has fewer samples: its missing ones are NaN."""
+    order = np.argsort(np.concatenate([ids for ids, _, _ in parts]), kind="stable")
+    accs = [acc for _, acc, _ in parts]
+    k = max(acc.k for acc in accs)
+    longest = max(accs, key=lambda a: a.k)
+
+    def join(get) -> np.ndarray:
+        out = []
+        for acc in accs:
+            x = get(acc)[:, : acc.k]
+            pad = np.full((x.shape[0], k - acc.k, *x.shape[2:]), np.nan)
+            out.append(np.concatenate([x, pad], axis=1))
+        return np.concatenate(out)[order]
+
+    merged = object.__new__(Metrics)
+    merged.__dict__.update(longest.__dict__)
+    first = accs[0].ctx
+    warnings = np.concatenate([acc.ctx.sim.warnings() for acc in accs])[order]
+    problems = [(int(ids[i]), text) for ids, acc, _ in parts for i, text in acc.ctx.sim.problems]
+    sim = SimpleNamespace(
+        timestep=first.sim.timestep, nsim=nsim, warnings=lambda: warnings, problems=problems
+    )
+    scenarios = [None] * nsim
+    for ids, acc, _ in parts:
+        for j, i in enumerate(ids):
+            scenarios[int(i)] = acc.ctx.scenarios[j]
+    merged.ctx = SimpleNamespace(
+        controller=first.controller,
+        sim=sim,
+        scenarios=scenarios,
+        lsb_per_sim=np.concatenate([acc.ctx.lsb_per_sim for acc in accs])[order],
+        psi_scale=first.psi_scale,
+    )
+    merged.lsb = merged.ctx.lsb_per_sim[:, None]
+    merged.t, merged.k = longest.t, k
+    merged.ref, merged.psi = join(lambda a: a.ref), join(lambda a: a.psi)
+    merged.internals = {name: join(lambda a, n=name: a.internals[n]) for name in longest.internals}
+    for name in ("tool_sq", "cont_sq", "effort_sq", "saturated"):
+        setattr(merged, name, np.concatenate([getattr(acc, name) for acc in accs])[order])
+    merged.nphys = max(acc.nphys for acc in accs)
+    merged.diverged = any(acc.diverged for acc in accs)
+    merged._fill = 0
+    wall = sum(r.metrics["wall_time_s"] for _, _, r in parts)
+    res = merged.result(wall)
+    per_sim: list[dict[str, Any]] = [{}] * nsim
+    for ids, _, r in parts:
+        for j, i in enumerate(ids):
+            per_sim[int(i)] = r.per_sim[j]
+    res._per_sim = per_sim
+    res.metrics["models"] = len(parts)
+    if "per_sim" in res.metrics:
+        res.metrics["per_sim"] = per_sim
+    return res
+
+
+def _run_episode(
+    scn: Sequence[Scenario],
+    sinks: Sequence[Sink],
+    progress: Callable[[float], None] | None,
+    nthread: int | None,
+    wrap_controller: Callable[[Controller], Controller] | None,
+    keep_partial: bool = False,
+) -> Episode:
+    """Step an Episode of one model to its end (sinks aborted on an error)."""
     ep = Episode(scn, sinks, nthread, wrap_controller)
     ctrl = ep.ctx.controller
     try:
@@ -789,13 +894,14 @@ def run_scenario(
                 progress(min(ep.k * ep.n, ep.total) / ep.total)
     except KeyboardInterrupt:
         if keep_partial:
-            return ep.interrupted()
+            ep.interrupted_result = ep.interrupted()
+            return ep
         ep.abort()
         raise
     except BaseException:  # files are finished, then it goes on
         ep.abort()
         raise
-    return ep.finish(raise_sink_errors=not keep_partial)
+    return ep
 
 
 def _events(plant: Plant, sim: Simulator, schedule: EventSchedule, step: int, sinks, notify=True):
@@ -846,7 +952,8 @@ def run(
     section__key=value (e.g. controller__gamma=0.1) or {"section.key": value} via
     `overrides`. per_sim: {"plant.payload_mass": [10, 50, 100], ...}, keys as for --set,
     one value per simulation: one batch whose simulation i runs the scenario with the i-th
-    values (see `load_batch`). Returns metrics and recorded arrays."""
+    values (see `load_batch`); sizing keys (e.g. "plant.area_scale") give each value its own
+    batch, run one after the other. Returns metrics and recorded arrays."""
     flat = flatten_overrides(overrides)
     if per_sim:
         return run_scenario(load_batch(scenario, flat, controller, per_sim), sinks)
@@ -889,12 +996,14 @@ def load_batch(
         raise ScenarioError(f"{scenario}: per_sim: every list needs the same length >= 1")
     first = {k: v[0] for k, v in per_sim.items()}
     base = load_for_run(scenario, {**overrides, **first}, controller, note)
-    allowed = per_sim_keys(base)
+    # the sizing keys compile into the model: run_scenario gives each value its own batch
+    model_keys = [f"plant.{k}" for k in get_plant(base["scenario"]["model"]).model_params]
+    allowed = per_sim_keys(base) + model_keys
     for key in per_sim:
         if key not in allowed:
             raise ScenarioError(
                 f"{base.path}: per_sim: {key}: cannot differ between the simulations of one "
-                f"batch; allowed: {', '.join(allowed)}"
+                f"run; allowed: {', '.join(allowed)}"
             )
     (n,) = lengths
     out = []

@@ -107,3 +107,63 @@ def test_nominal_gain_follows_the_sized_plant():
     same = nominal_kp("rimp1000", Sizing(actuator_scale=2.0))  # same speed: same gain
     for a, b in zip(base, same, strict=True):
         assert math.isclose(a, b, rel_tol=0.05), (base, same)
+
+
+WALL = ("wall_time_s", "real_time_factor", "sim_seconds_per_wall_second")
+
+
+def _no_wall(m: dict) -> dict:
+    return {k: v for k, v in m.items() if k not in WALL}
+
+
+def test_sizing_per_simulation_equals_single_runs_bit_for_bit():
+    """rimp_arm.run(per_sim=...) with a sizing key: each sizing gets its own batch (two
+    simulations share the 0.5 one), simulation i equals the single run with its values."""
+    import numpy as np
+
+    import rimp_arm
+
+    scales, masses = [0.5, 1.0, 0.5, 2.0], [20.0, 30.0, 40.0, 20.0]
+    res = rimp_arm.run(
+        "pressure_drop",
+        per_sim={"plant.actuator_scale": scales, "plant.payload_mass": masses},
+        scenario__duration=6.0,
+    )
+    assert res.metrics["models"] == 3 and res.psi.shape[0] == 4
+    singles = []
+    for i, (s, kg) in enumerate(zip(scales, masses, strict=True)):
+        one = rimp_arm.run(
+            "pressure_drop", plant__actuator_scale=s, plant__payload_mass=kg, scenario__duration=6.0
+        )
+        singles.append(one)
+        assert _no_wall(res.per_sim[i]) == _no_wall(one.metrics), i
+        assert np.array_equal(res.psi[i], one.psi[0]) and np.array_equal(res.ref[i], one.ref[0])
+        for name, v in one.internals.items():
+            assert np.array_equal(res.internals[name][i], v[0]), name
+    # negative control: the sizings do give different runs
+    assert not np.array_equal(singles[0].psi, singles[3].psi)
+    # the pooled figures are the simulations' own, pooled by hand (equal sample counts)
+    for j in ("waist", "shoulder", "elbow"):
+        per = [s.metrics["joints"][j] for s in singles]
+        pooled = res.metrics["joints"][j]
+        assert pooled["within_1lsb"] == pytest.approx(np.mean([p["within_1lsb"] for p in per]))
+        assert pooled["max_abs_error_lsb"] == max(p["max_abs_error_lsb"] for p in per)
+        rms = np.sqrt(np.mean([p["rms_error_continuous_lsb"] ** 2 for p in per]))
+        assert pooled["rms_error_continuous_lsb"] == pytest.approx(rms)
+    tool = np.sqrt(np.mean([s.metrics["tool_path_rms_mm"] ** 2 for s in singles]))
+    assert res.metrics["tool_path_rms_mm"] == pytest.approx(tool)
+
+
+def test_sizing_per_simulation_refuses_outputs_and_unknown_keys(tmp_path):
+    import rimp_arm
+    from rimp_arm.logs.mcap_sink import McapSink
+
+    with pytest.raises(ScenarioError, match="need one model for all simulations"):
+        rimp_arm.run(
+            "painting_line",
+            per_sim={"plant.area_scale": [1.0, 2.0]},
+            sinks=[McapSink(tmp_path / "a.mcap")],
+            scenario__duration=2.0,
+        )
+    with pytest.raises(ScenarioError, match=r"reference\.speed: cannot differ.*plant\.area_scale"):
+        rimp_arm.run("painting_line", per_sim={"reference.speed": [0.4, 0.5]})

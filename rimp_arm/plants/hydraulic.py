@@ -121,6 +121,7 @@ class HydraulicArm(Plant):
         ),
     }
     per_sim_params = ("payload_mass", "supply_pressure")
+    model_params = tuple(Sizing.KEYS)
     command = ("valve_current", "servo-valve current, normalised to [-1, 1]")
     force_doc = "mjData.actuator_force (N for a cylinder, N m for the motor)"
     joint_states_schema = "rimp.HydraulicJointStates"
