@@ -219,7 +219,9 @@ def map_plot(bm: BoundaryMap, out: Path) -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    axes = plt.subplots(1, len(LAWS), figsize=(4.4 * len(LAWS), 3.9), sharey=True)[1]
+    axes = plt.subplots(
+        1, len(LAWS), figsize=(4.4 * len(LAWS), 4.2), sharey=True, constrained_layout=True
+    )[1]
     fig = axes[0].figure
     periods = sorted({c["period_s"] for c in bm.cells})
     ypos = {p: i for i, p in enumerate(periods)}
@@ -260,7 +262,7 @@ def map_plot(bm: BoundaryMap, out: Path) -> str:
         ax.grid(alpha=0.3)
     first = np.atleast_1d(axes)[0]
     first.set_ylabel("sampling period (blue bar: its f_N)")
-    first.legend(loc="upper left", fontsize=7)
+    fig.legend(*first.get_legend_handles_labels(), loc="upper left", fontsize=7)
     fig.colorbar(sc, ax=list(np.atleast_1d(axes)), label="worst joint within 1 LSB (%)")
     fig.suptitle(
         f"{SCENARIO}: black edge = at least {100 * VERY_RARELY:g}% within 1 LSB; "
@@ -389,8 +391,8 @@ def statement(bm: BoundaryMap) -> list[str]:
         shares = v["met_at_or_above_nyquist"]
         never = [k for k, (a, b) in shares.items() if b and a == 0]
         tail = (
-            f" At {', '.join(never)} no cell meets it even above f_N: there the mode is "
-            "not what limits the law."
+            f" At {', '.join(never)} no cell meets it even above f_N: there something "
+            "other than the mode limits the law."
             if never
             else ""
         )

@@ -15,6 +15,8 @@ import numpy as np
 
 from rimp_arm.controllers import Controller
 from rimp_arm.identify import PathIdentification, identify_path
+from rimp_arm.model import HYDRAULIC_SCENES
+from rimp_arm.plant import get_plant
 from rimp_arm.reproduce3 import claim_lines
 from rimp_arm.runner import RunResult, SinkBase, load_for_run, run_scenario
 
@@ -652,7 +654,16 @@ def cmd_identify(args: argparse.Namespace) -> int:
             f"--excitation {args.excitation}: must be a valve current in (0, 1] "
             "(the fit needs excitation: 0.05-0.2 is typical)"
         )
-    scn = load_for_run(args.scenario, {}, "fixed_p")
+    from rimp_arm.cli import _parse_sets
+
+    overrides = _parse_sets(args.set)
+    scn = load_for_run(args.scenario, overrides, "fixed_p")
+    if get_plant(scn["scenario"]["model"]).torque_driven:
+        raise ScenarioError(
+            f"{scn.path}: identify fits model (3)/(5) of a valve-driven arm; the scenario's "
+            f"model {scn['scenario']['model']!r} is torque-driven (allowed: "
+            f"{', '.join(HYDRAULIC_SCENES)}, e.g. --set scenario.model=rimp1000)"
+        )
     duration = scn["scenario"]["duration"]
     if not (math.isfinite(args.window) and 0.1 <= args.window <= duration / 2):
         raise ScenarioError(
@@ -664,7 +675,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
         from rimp_arm.cli import check_outputs
 
         check_outputs([("--json", args.json)])
-    res = identify(args.scenario, excitation=args.excitation, window_s=args.window)
+    res = identify(
+        args.scenario, excitation=args.excitation, window_s=args.window, overrides=overrides
+    )
     s = res.summary()
     print(
         f"model (3) along `{s['scenario']}`: open loop u = K_p0 dr/dt plus a random "
@@ -711,4 +724,12 @@ def add_parsers(sub) -> None:
     i.add_argument("--excitation", type=float, default=0.1, help="valve-current amplitude")
     i.add_argument("--window", type=float, default=1.0, help="fit window (s)")
     i.add_argument("--json", metavar="PATH", help="write the summary as JSON")
+    i.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a scenario key (repeatable), e.g. plant.area_scale=2 or "
+        "scenario.model=rimp1000_rated60",
+    )
     i.set_defaults(func=cmd_identify)

@@ -167,3 +167,31 @@ def test_sizing_per_simulation_refuses_outputs_and_unknown_keys(tmp_path):
         )
     with pytest.raises(ScenarioError, match=r"reference\.speed: cannot differ.*plant\.area_scale"):
         rimp_arm.run("painting_line", per_sim={"reference.speed": [0.4, 0.5]})
+
+
+def test_identify_takes_set(tmp_path):
+    """`rimp-arm identify --set`: a soft sizing (actuator_scale 0.2, 40 kg) fits longer time
+    constants than the default arm; the electric arm is refused (exit 2, names the models)."""
+    import json
+    import subprocess
+    import sys
+
+    def tau(*sets: str) -> float:
+        out = tmp_path / f"id{len(sets)}.json"
+        cmd = [sys.executable, "-m", "rimp_arm", "identify", "painting_line", "--json", str(out)]
+        for s in sets:
+            cmd += ["--set", s]
+        p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+        return max(j["tau_max_ms"] for j in json.loads(out.read_text())["joints"].values())
+
+    stiff = tau("plant.payload_mass=40")
+    soft = tau("plant.payload_mass=40", "plant.actuator_scale=0.2")
+    assert stiff <= 2.0 < 2 * stiff < soft, (stiff, soft)
+    p = subprocess.run(
+        [sys.executable, "-m", "rimp_arm", "identify", "electric_painting_line"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert p.returncode == 2 and "torque-driven" in p.stderr and "rimp1000" in p.stderr
