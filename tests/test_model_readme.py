@@ -150,3 +150,12 @@ def test_hydraulic_modes_table_matches_the_model(variant):
             assert _nums(row[2])[0] == pytest.approx(md.analytic_hz, abs=0.051)
             assert _nums(row[3])[0] == pytest.approx(md.simulated_hz, abs=0.051)
             assert md.simulated_hz == pytest.approx(md.analytic_hz, rel=0.15)
+
+
+def test_sizing_keys_table_lists_every_key_with_its_range():
+    """The README's sizing-key table is Sizing.KEYS: every key, its allowed text."""
+    from rimp_arm.model import Sizing
+
+    rows = _section_rows("| key | plugin config keys it changes |")
+    assert [r[0].strip("`") for r in rows] == list(Sizing.KEYS)
+    assert [r[2] for r in rows] == list(Sizing.KEYS.values())
