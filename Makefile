@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test test-fast lint bench clean
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need Python 3.11 as $(PYTHON) (set PYTHON=...)"; exit 1; }
@@ -26,6 +26,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	cd tests && ../$(BIN)/python -m pytest -q
+
+# the edit-test loop: every test but those marked slow (the full suite is `make test`, CI)
+test-fast: $(STAMP)
+	cd tests && ../$(BIN)/python -m pytest -q -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

@@ -2,6 +2,7 @@
 RIMP-1000-class arm and a d-c motor arm), after Malinowski."""
 
 from rimp_arm._plugin import PluginVersionError, load_plugin
+from rimp_arm._version import __version__
 from rimp_arm.model import (
     JOINTS,
     hold_pressures,
@@ -23,6 +24,7 @@ def run(scenario: str, **overrides):
 
 
 __all__ = [
+    "__version__",
     "run",
     "sweep",
     "JOINTS",
@@ -36,4 +38,3 @@ __all__ = [
     "supply_pressure_adr",
     "valve_params",
 ]
-__version__ = "0.1.0"

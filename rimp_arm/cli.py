@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shlex
 import signal
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from rimp_arm.files import write_atomic
-from rimp_arm.scenario import ScenarioError, bundled, parse_value
+from rimp_arm.files import write_json_atomic
+from rimp_arm.options import Interrupted, check_outputs, parse_sets
+from rimp_arm.scenario import ScenarioError, bundled
 
 EXIT_USAGE = 2
 
@@ -46,55 +45,6 @@ def _progress_printer():
                 sys.stderr.write("\n")
 
     return show
-
-
-def write_json_atomic(path: Path, obj) -> None:
-    """Write JSON so that an interrupted run never leaves a half-written file."""
-
-    def write(tmp: str) -> None:
-        with open(tmp, "w") as f:
-            json.dump(obj, f, indent=2, allow_nan=True)
-            f.write("\n")
-
-    write_atomic(path, write)
-
-
-def _parse_sets(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        if "=" not in item:
-            raise ScenarioError(f"--set {item}: use section.key=value")
-        key, value = item.split("=", 1)
-        if len(value) > 10_000:
-            raise ScenarioError(f"--set {key}: a value of {len(value)} characters; at most 10000")
-        out[key.strip()] = parse_value(value.strip(), key.strip())
-    return out
-
-
-def check_outputs(pairs: list[tuple[str, str | None]]) -> None:
-    """Refuse, before any work, output paths that cannot be written: a directory, a parent
-    that is not a writable directory, or one file named for two outputs."""
-    seen: dict[Path, str] = {}
-    for option, value in pairs:
-        if not value:
-            continue
-        path = Path(value)
-        if path.is_dir():
-            raise ScenarioError(f"{option} {value}: is a directory; give a file path")
-        parent = path.resolve().parent
-        try:  # a probe file: os.access says yes to root even where nothing can be written
-            parent.mkdir(parents=True, exist_ok=True)
-            fd, probe = tempfile.mkstemp(dir=parent, prefix=".rimp-arm-probe.")
-            os.close(fd)
-            os.unlink(probe)
-        except OSError as exc:
-            raise ScenarioError(
-                f"{option} {value}: cannot write in {parent}: {exc.strerror}"
-            ) from None
-        key = path.resolve()
-        if key in seen:
-            raise ScenarioError(f"{option} {value}: the same file as {seen[key]}; give another")
-        seen[key] = f"{option} {value}"
 
 
 def _log_sinks(args: argparse.Namespace) -> tuple[list, list[str]]:
@@ -131,33 +81,6 @@ def _log_sinks(args: argparse.Namespace) -> tuple[list, list[str]]:
     return sinks, where
 
 
-class _Interrupted:
-    """SIGINT and SIGTERM raise KeyboardInterrupt once; repeats are ignored while the files
-    are finished (a second Ctrl-C must not cut the MCAP summary short)."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self._old: dict[int, object] = {}
-
-    def __enter__(self) -> _Interrupted:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread: leave signals alone
-                pass
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        if self.signal is not None:
-            return
-        self.signal = signum
-        raise KeyboardInterrupt
-
-    def __exit__(self, *exc) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     from rimp_arm.runner import format_table, load_for_run, run_scenario
 
@@ -165,8 +88,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(msg, file=sys.stderr)
 
-    with _Interrupted() as interrupted:
-        scn = load_for_run(args.scenario, _parse_sets(args.set), args.controller, note)
+    with Interrupted() as interrupted:
+        scn = load_for_run(args.scenario, parse_sets(args.set), args.controller, note)
         check_outputs(
             [
                 ("--metrics", args.metrics),
@@ -256,7 +179,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     from rimp_arm.controllers import REGISTRY
-    from rimp_arm.plant import PLANTS
+    from rimp_arm.plants import PLANTS
     from rimp_arm.scenario import load
 
     names = [*bundled(), *REGISTRY, *PLANTS]

@@ -83,9 +83,11 @@ class Environment(dm_env.Environment):
         self.action_mode, self.reward_fn, self.label = action, reward, label
         self._episode: Episode | None = None
         self._result = None
+        from rimp_arm.model import physics_timestep
         from rimp_arm.sim import steps_per_period
 
-        self.nstep = steps_per_period(self.scn["controller"]["period"], 0.001)
+        step = physics_timestep(self.scn["scenario"]["model"])
+        self.nstep = steps_per_period(self.scn["controller"]["period"], step)
         shape = (3,) if action == "hold" else (self.nstep, 3)
         self._action_spec = specs.BoundedArray(shape, np.float64, -1.0, 1.0, name="valve_current")
         self._obs_spec = OrderedDict(

@@ -246,6 +246,13 @@ def _positive(name: str, value: float | None) -> float | None:
     return value
 
 
+@functools.cache
+def physics_timestep(variant: str = DEFAULT_VARIANT) -> float:
+    """The physics step (s) of a model variant: its compiled `<option timestep>`, the one
+    source that scenario validation, sweeps, the environment and the studies read."""
+    return float(load_model(canonical_variant(variant)).opt.timestep)
+
+
 def canonical_variant(variant: str) -> str:
     """The model variant's name (an alias resolved); ValueError naming the allowed ones."""
     variant = ALIASES.get(variant, variant)

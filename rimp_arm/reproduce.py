@@ -15,8 +15,8 @@ import numpy as np
 
 from rimp_arm.controllers import Controller
 from rimp_arm.identify import PathIdentification, identify_path
-from rimp_arm.model import HYDRAULIC_SCENES
-from rimp_arm.plant import get_plant
+from rimp_arm.model import HYDRAULIC_SCENES, physics_timestep
+from rimp_arm.plants import get_plant
 from rimp_arm.reproduce3 import claim_lines
 from rimp_arm.runner import RunResult, SinkBase, load_for_run, run_scenario
 
@@ -276,7 +276,8 @@ def identify(
     sink = Collect()
     run_scenario(scn, sinks=[sink], wrap_controller=Excited)
     u, v = np.concatenate(sink.u), np.concatenate(sink.v)
-    return identify_path(u, v, 0.001, window_s, scenario=scn.name, excitation=excitation)
+    step = physics_timestep(scn["scenario"]["model"])
+    return identify_path(u, v, step, window_s, scenario=scn.name, excitation=excitation)
 
 
 def _identify_table(s: Mapping[str, Any]) -> list[str]:
@@ -413,14 +414,14 @@ def _run_jobs(jobs: Mapping[Any, tuple], workers: int | None) -> dict[Any, Any]:
     Each job is deterministic, so the results do not depend on where it ran."""
     if workers == 0:
         return {key: fn(*args) for key, (fn, *args) in jobs.items()}
-    from rimp_arm.sweep import _close, _connect
+    from rimp_arm.cluster import close, connect
 
-    client, cluster = _connect(None, workers)
+    client, cluster = connect(None, workers)
     try:
         futures = {key: client.submit(fn, *args, pure=False) for key, (fn, *args) in jobs.items()}
         return {key: f.result() for key, f in futures.items()}
     finally:
-        _close(client, cluster)
+        close(client, cluster)
 
 
 def _map_section(out: Path, quick: bool, workers: int | None) -> tuple[list[str], dict]:
@@ -654,9 +655,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
             f"--excitation {args.excitation}: must be a valve current in (0, 1] "
             "(the fit needs excitation: 0.05-0.2 is typical)"
         )
-    from rimp_arm.cli import _parse_sets
+    from rimp_arm.options import parse_sets
 
-    overrides = _parse_sets(args.set)
+    overrides = parse_sets(args.set)
     scn = load_for_run(args.scenario, overrides, "fixed_p")
     if get_plant(scn["scenario"]["model"]).torque_driven:
         raise ScenarioError(
@@ -672,7 +673,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
             "there are at least two windows)"
         )
     if args.json:
-        from rimp_arm.cli import check_outputs
+        from rimp_arm.options import check_outputs
 
         check_outputs([("--json", args.json)])
     res = identify(
@@ -690,7 +691,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         "oil-column modes are not model (3)); compare fits at one level"
     )
     if args.json:
-        from rimp_arm.cli import write_json_atomic
+        from rimp_arm.files import write_json_atomic
 
         write_json_atomic(Path(args.json), s)
     return 0

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rimp_arm.model import physics_timestep
 from rimp_arm.runner import RunResult, load_for_run, run_scenario
 
 JOINTS = ("waist", "shoulder", "elbow")
@@ -229,7 +230,7 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
 
     # (d) each plant its own laws
     # each law at the period it was made for, with its own default parameters
-    hyd4 = _run("painting_line", "mrac_spr", {}, period=0.001)
+    hyd4 = _run("painting_line", "mrac_spr", {}, period=physics_timestep("rimp1000"))
     ele4 = _run("electric_painting_line", "sampled_proportional", {}, period=0.05)
     sec4 = _run("painting_line", "sampled_proportional", {})
     ele3 = runs["painting line"]["(21) SPR"]

@@ -14,10 +14,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from rimp_arm import reference as refmod
+import rimp_arm.reference as refmod
 from rimp_arm.controllers import REGISTRY, Controller
 from rimp_arm.model import JOINTS
-from rimp_arm.plant import Plant, get_plant
+from rimp_arm.plants import Plant, get_plant
 from rimp_arm.scenario import (
     DELETE,
     MIN_SAMPLES,

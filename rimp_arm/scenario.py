@@ -16,15 +16,14 @@ from pathlib import Path
 from typing import Any
 
 from rimp_arm.controllers import REGISTRY, validate_params
-from rimp_arm.model import Sizing
-from rimp_arm.plant import PLANT_ALIASES, PLANTS, get_plant
+from rimp_arm.errors import ScenarioError
+from rimp_arm.model import DEFAULT_VARIANT, Sizing, physics_timestep
+from rimp_arm.plants import PLANT_ALIASES, PLANTS
 from rimp_arm.reference import REFERENCE_TYPES
 
 SCENARIOS_DIR = Path(__file__).resolve().parent / "scenarios"
 if not SCENARIOS_DIR.is_dir():  # source tree (editable install)
     SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
-
-get_plant("rimp1000")  # registers the bundled plants
 
 
 #: an override value that removes the key
@@ -40,10 +39,6 @@ MIN_SAMPLES = 4
 MAX_COORD_M = 10.0
 MAX_SPEED_M_S = 5.0  # peak tool speed; the arm's paths need < 1 m/s
 MAX_JOINT_RAD = 10.0
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot run; the message names file, key and what is allowed."""
 
 
 @dataclass(frozen=True)
@@ -129,8 +124,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
         "model": Key(
             _member({**PLANTS, **PLANT_ALIASES}),
-            " | ".join(f'"{n}"' for n in PLANTS) + ' (alias "hydraulic" = "rimp1000")',
-            "rimp1000",
+            " | ".join(f'"{n}"' for n in PLANTS)
+            + "".join(f' (alias "{a}" = "{n}")' for a, n in PLANT_ALIASES.items()),
+            DEFAULT_VARIANT,
         ),
         # the only random choice of a run: the excitation of `rimp-arm identify`
         "seed": Key(_int(0, 2**63 - 1), "an integer >= 0", 0),
@@ -198,7 +194,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 
-#: keys of every event; an event type adds its own (rimp_arm.plant.EventType.keys)
+#: keys of every event; an event type adds its own (rimp_arm.plants.EventType.keys)
 EVENT_KEYS: dict[str, Key] = {
     "t": Key(
         _num(0.0, strict_lo=False), "a time in s >= 0, a multiple of the timestep", required=True
@@ -302,9 +298,10 @@ def _override_event(
 
 
 def load(
-    name_or_path: str, overrides: Mapping[str, Any] | None = None, timestep: float = 0.001
+    name_or_path: str, overrides: Mapping[str, Any] | None = None, timestep: float | None = None
 ) -> Scenario:
-    """Load, override (`{"section.key": value}`) and validate a scenario."""
+    """Load, override (`{"section.key": value}`) and validate a scenario. timestep: the
+    physics step (s) times must be multiples of; None: the scenario's model's own."""
     path = resolve(name_or_path)
     text = read_text(path)
     try:
@@ -317,6 +314,24 @@ def load(
         return validate(raw, str(path), text, timestep)
     except ScenarioError as exc:
         raise _blame_override(exc, str(path), overrides) from None
+
+
+def model_name(name_or_path: str, overrides: Mapping[str, Any] | None = None) -> str:
+    """The scenario's [scenario].model (an override first, an alias resolved), read without
+    validating the rest: what the physics step of its times depends on. A file that cannot
+    be read gives the default model; `load` then reports what is wrong with it."""
+    given = (overrides or {}).get("scenario.model")
+    if given is None:
+        try:
+            given = tomllib.loads(read_text(resolve(name_or_path))).get("scenario", {}).get("model")
+        except (ScenarioError, ValueError, OSError, AttributeError):
+            given = None
+    given = given if isinstance(given, str) else SCHEMA["scenario"]["model"].default
+    return (
+        PLANT_ALIASES.get(given, given)
+        if given in PLANTS or given in PLANT_ALIASES
+        else (SCHEMA["scenario"]["model"].default)
+    )
 
 
 def read_text(path: Path) -> str:
@@ -366,7 +381,9 @@ def _err(where: str, key: str, allowed: str, value: Any = None, got: bool = True
     return ScenarioError(f"{where}: {key}: must be {allowed}{tail}")
 
 
-def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 0.001) -> Scenario:
+def validate(
+    raw: dict[str, Any], where: str, text: str = "", timestep: float | None = None
+) -> Scenario:
     raw = copy.deepcopy(raw)
     data: dict[str, Any] = {}
     allowed_sections = [*SCHEMA, "events"]
@@ -452,6 +469,8 @@ def validate(raw: dict[str, Any], where: str, text: str = "", timestep: float = 
         )
     if ctrl["period"] is None:
         ctrl["period"] = cls.default_period
+    if timestep is None:
+        timestep = physics_timestep(model)
     _check_multiple(where, "[controller].period", ctrl["period"], timestep)
     if ref["case"] == "B":
         preview = ref["preview"] if ref["preview"] is not None else 0

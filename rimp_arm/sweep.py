@@ -15,11 +15,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import logging
 import math
 import os
 import re
-import signal
 import sys
 import tempfile
 import time
@@ -45,9 +43,8 @@ DEFAULT_CHUNK = 64
 WALL_COLUMNS = ("wall_time_s", "real_time_factor", "sim_seconds_per_wall_second")
 JOINT_NAMES = ("waist", "shoulder", "elbow")  # rimp_arm.model.JOINTS, without importing mujoco
 DISTRIBUTIONS = "uniform(LO,HI) | normal(MU,SD) | choice(A,B,...)"
-#: keys drawn from uniform/normal that must lie on the 1 ms physics grid (rounded to it)
+#: keys drawn from uniform/normal that must lie on the physics grid (rounded to it)
 _TIME_KEY = re.compile(r"^(events\.\d+\.t|scenario\.duration|controller\.period)$")
-_TIMESTEP = 0.001
 _NOT_SWEPT = {
     "scenario.nsim": "a sweep point is one simulation; sweep the parameters instead",
     "controller.name": "use --controller NAME (repeatable)",
@@ -181,13 +178,14 @@ def sweep_points(
     random: Mapping[str, Distribution],
     samples: int,
     seed: int,
+    timestep: float,
 ) -> tuple[list[str], list[dict[str, Any]], list[int]]:
     """(swept keys, one {key: value} per point, the sample index of each point).
 
     Points are the grid's cartesian product (the first key varies slowest), each with
     `samples` draws of the random keys; the draws come from one numpy PCG64 stream seeded
     with `seed`, key by key in the order given, in the driver: the table does not depend
-    on chunking, workers or completion order."""
+    on chunking, workers or completion order. Drawn times are rounded to `timestep` (s)."""
     for key in random:
         if key in grid:
             raise _error(f"--random {key}: also given as --grid; sweep a key one way")
@@ -206,8 +204,8 @@ def sweep_points(
     rng = np.random.default_rng(seed)
     drawn = {key: dist.draw(rng, n) for key, dist in random.items()}
     for key, dist in random.items():
-        if _TIME_KEY.match(key) and dist.kind != "choice":  # onto the 1 ms physics grid
-            drawn[key] = [round(round(v / _TIMESTEP) * _TIMESTEP, 9) for v in drawn[key]]
+        if _TIME_KEY.match(key) and dist.kind != "choice":  # onto the physics grid
+            drawn[key] = [round(round(v / timestep) * timestep, 9) for v in drawn[key]]
     points, sample = [], []
     for g, combo in enumerate(combos):
         for s in range(samples):
@@ -263,7 +261,7 @@ def plan(
     controller: the scenario's own (as `rimp-arm run` without --controller)."""
     import mujoco
 
-    import rimp_arm
+    from rimp_arm._version import __version__
     from rimp_arm.controllers import REGISTRY
     from rimp_arm.runner import load_batch, load_for_run, per_sim_keys
     from rimp_arm.scenario import ScenarioError
@@ -315,7 +313,7 @@ def plan(
                     _json(
                         {
                             "layout": _PART_VERSION,
-                            "versions": [rimp_arm.__version__, mujoco.__version__],
+                            "versions": [__version__, mujoco.__version__],
                             "controller": name,
                             "seed": seed,
                             "points": part,
@@ -370,11 +368,11 @@ def run_chunk(scenarios: Sequence[Scenario], nthread: int = 1) -> list[dict[str,
     simulation. nthread 1: Dask runs one task per worker thread, one worker per core."""
     import mujoco
 
-    import rimp_arm
+    from rimp_arm._version import __version__
     from rimp_arm.runner import run_scenario
 
     res = run_scenario(list(scenarios), nthread=nthread)
-    versions = {"rimp_arm_version": rimp_arm.__version__, "mujoco_version": mujoco.__version__}
+    versions = {"rimp_arm_version": __version__, "mujoco_version": mujoco.__version__}
     return [{**flatten_metrics(m), **versions} for m in res.per_sim]
 
 
@@ -446,67 +444,6 @@ class _Progress:
 # --------------------------------------------------------------------------- Dask
 
 
-class _IgnoreSigint:
-    """Worker processes started inside inherit SIGINT ignored (Python keeps an inherited
-    SIG_IGN): a terminal's Ctrl-C reaches the driver only, which stops them cleanly."""
-
-    def __enter__(self) -> None:
-        try:
-            self.old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        except ValueError:  # not the main thread
-            self.old = None
-
-    def __exit__(self, *exc) -> None:
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
-
-
-def _connect(scheduler: str | None, workers: int | None):
-    """(client, cluster or None): an existing scheduler, or a LocalCluster of processes,
-    one single-threaded worker per core, on the loopback interface."""
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        if workers is not None:
-            raise _error(
-                "--workers: sizes the local cluster; with --scheduler the cluster's own "
-                "workers run the chunks (start them with `dask worker ... --nthreads 1`)"
-            )
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise _error(
-                f"--scheduler {scheduler}: no Dask scheduler answers there ({exc}); start one "
-                "with `dask scheduler` and workers with `dask worker ADDRESS --nthreads 1`"
-            ) from None
-        try:
-            client.wait_for_workers(1, timeout=60)
-        except TimeoutError:
-            client.close()
-            raise _error(
-                f"--scheduler {scheduler}: the scheduler has no workers after 60 s; start "
-                f"them with `dask worker {scheduler} --nthreads 1`"
-            ) from None
-        return client, None
-    n = workers if workers is not None else (os.cpu_count() or 1)
-    if n < 1:
-        raise _error(f"--workers {n}: must be an integer >= 1")
-    # the INFO lines of the scheduler and nannies (here) and of the workers (spawned: they
-    # read the environment when they import distributed) are not for people
-    logging.getLogger("distributed").setLevel(logging.WARNING)
-    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")
-    with _IgnoreSigint():
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,  # no dashboard; its HTTP server on a free loopback port:
-            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-        )
-    return Client(cluster), cluster
-
-
 # --------------------------------------------------------------------------- the sweep
 
 
@@ -536,7 +473,9 @@ def sweep(
     DIR/failed.json, summary.md); df.attrs also holds "chunks_run" and "chunks_skipped".
     KeyboardInterrupt: the workers stop, finished chunks are in DIR/results.parquet, then it
     is raised; `resume=True` reruns only the chunks without a part file."""
-    import rimp_arm  # noqa: F401  (builds the plugin once here, before workers import it)
+    import rimp_arm.model  # noqa: F401  (builds the plugin once here, before workers import it)
+    from rimp_arm.cluster import close as close_cluster
+    from rimp_arm.cluster import connect as connect_cluster
 
     if isinstance(controllers, str):
         controllers = [controllers]
@@ -548,7 +487,12 @@ def sweep(
     for key, values in (grid or {}).items():
         if isinstance(values, str | bytes) or not len(values):
             raise _error(f"grid {key}: must be a non-empty list of values")
-    keys, points, sample_idx = sweep_points(dict(grid or {}), rand, samples, seed)
+    from rimp_arm.model import physics_timestep
+    from rimp_arm.scenario import model_name
+
+    # drawn times go onto the physics grid of the scenario's model
+    step = physics_timestep(model_name(scenario, overrides))
+    keys, points, sample_idx = sweep_points(dict(grid or {}), rand, samples, seed, step)
     chunks = plan(scenario, ctrls, keys, points, dict(overrides or {}), chunk_size, seed, note)
 
     tmpdir = None
@@ -572,14 +516,14 @@ def sweep(
         if todo:
             conn = None
             try:
-                conn = _connect(scheduler, workers)
+                conn = connect_cluster(scheduler, workers)
                 _run_all(conn[0], todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
             except KeyboardInterrupt:
                 interrupted = True
             finally:
                 bar.close()
                 if conn is not None:
-                    interrupted |= _close(*conn)
+                    interrupted |= close_cluster(*conn)
         df = _merge(out, chunks, parts)
         if tmpdir is None:
             _atomic(out / "failed.json", lambda p: Path(p).write_text(_json(failed) + "\n"))
@@ -594,21 +538,6 @@ def sweep(
     finally:
         if tmpdir is not None:
             tmpdir.cleanup()
-
-
-def _close(client, cluster) -> bool:
-    """Close the client and our local cluster (its worker processes stop); True if an
-    interrupt came meanwhile (closing is then tried once more: the workers must go)."""
-    hit = False
-    for _ in range(2):
-        try:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-            return hit
-        except KeyboardInterrupt:
-            hit = True
-    return hit
 
 
 def _run_all(client, todo, parts, keys, points, sample_idx, seed, retries, bar, failed):
@@ -893,7 +822,7 @@ def add_parsers(sub) -> None:
 
 
 def cmd_sweep(args) -> int:
-    from rimp_arm.cli import _Interrupted, _parse_sets
+    from rimp_arm.options import Interrupted, parse_sets
 
     random = parse_random(args.random)
     if random and args.samples is None:
@@ -905,7 +834,7 @@ def cmd_sweep(args) -> int:
             seen.add(msg)
             print(msg, file=sys.stderr)
 
-    with _Interrupted():
+    with Interrupted():
         try:
             df = sweep(
                 args.scenario,
@@ -914,7 +843,7 @@ def cmd_sweep(args) -> int:
                 random=random,
                 samples=args.samples if args.samples is not None else 1,
                 seed=args.seed,
-                overrides=_parse_sets(args.set),
+                overrides=parse_sets(args.set),
                 out=args.out,
                 scheduler=args.scheduler,
                 workers=args.workers,

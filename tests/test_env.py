@@ -11,7 +11,7 @@ from dm_env import test_utils
 import rimp_arm
 from rimp_arm.controllers import REGISTRY
 from rimp_arm.env import Environment, GymEnv, JointView, decentralised
-from rimp_arm.plant import get_plant
+from rimp_arm.plants import get_plant
 
 WALL = ("wall_time_s", "real_time_factor", "sim_seconds_per_wall_second")
 

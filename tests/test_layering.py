@@ -40,3 +40,138 @@ def test_simulator_imports_no_loggers():
 def test_detector_sees_imports():
     # the check above would catch a logger import (the test can fail)
     assert _bad({"mcap.writer", "numpy"}, LOGGERS) == {"mcap.writer"}
+
+
+# --------------------------------------------------------------------------- the layers
+
+ROOT = Path(rimp_arm.__file__).resolve().parent.parent
+#: lowest first; a module may import its own layer and those below, never one above
+LAYERS: list[tuple[str, set[str]]] = [
+    ("base", {"errors", "files", "identify", "_version", "_plugin", "controllers"}),
+    ("model", {"model", "reference", "dynamics"}),
+    ("simulator", {"sim"}),
+    ("plants", {"plants"}),
+    ("config", {"scenario", "options"}),
+    ("engine", {"runner", "env", "_gym", "cluster"}),
+    ("logs", {"logs"}),
+    ("studies", {"sizing", "reproduce3", "boundary", "sweep", "reproduce"}),
+    ("commands", {"cli", "__main__", ""}),  # "": the package facade rimp_arm/__init__.py
+]
+
+
+def _modules() -> dict[str, Path]:
+    mods = {}
+    for f in sorted((ROOT / "rimp_arm").rglob("*.py")):
+        parts = list(f.relative_to(ROOT).with_suffix("").parts)
+        mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = f
+    for f in sorted((ROOT / "controllers").glob("*.py")):  # mapped into the package
+        mods["rimp_arm.controllers" + ("" if f.stem == "__init__" else "." + f.stem)] = f
+    return mods
+
+
+def module_imports(name: str, source: str, mods: set[str], is_pkg: bool = False) -> set[str]:
+    """The rimp_arm modules `source` imports, at any depth (function-level imports too)."""
+    pkg = name if is_pkg else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                base = ".".join(up + ([base] if base else []))
+            for a in node.names:
+                sub = f"{base}.{a.name}"
+                found.add(sub if sub in mods or sub.endswith("._build_info") else base)
+    out = set()
+    for n in found:
+        if n.endswith("._build_info"):  # generated at build time, imports nothing
+            continue
+        while n and n not in mods:
+            n = n.rpartition(".")[0]
+        if n and n != name:
+            out.add(n)
+    return out
+
+
+def import_graph() -> dict[str, set[str]]:
+    mods = _modules()
+    return {
+        m: module_imports(m, f.read_text(), set(mods), f.name == "__init__.py")
+        for m, f in mods.items()
+    }
+
+
+def layer_of(module: str) -> int:
+    rest = module.removeprefix("rimp_arm").removeprefix(".")
+    head = rest.split(".")[0]
+    for i, (_, names) in enumerate(LAYERS):
+        if head in names:
+            return i
+    raise AssertionError(f"module {module} is in no layer of tests/test_layering.py: place it")
+
+
+def upward(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    return sorted((a, b) for a, bs in graph.items() for b in bs if layer_of(b) > layer_of(a))
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_runs_up_a_layer_and_no_circles():
+    graph = import_graph()
+    assert len(graph) >= 30
+    for m in graph:
+        layer_of(m)  # every module is placed
+    assert upward(graph) == []
+    assert cycles(graph) == []
+
+
+def test_layer_checks_can_fail():
+    """Negative controls: a function-level import up a layer is seen, and reported; a
+    circle is found."""
+    mods = {"rimp_arm.sim", "rimp_arm.cli", "rimp_arm.model"}
+    src = "def f():\n    from rimp_arm.cli import main\n    import rimp_arm.model as m\n"
+    seen = module_imports("rimp_arm.sim", src, mods)
+    assert seen == {"rimp_arm.cli", "rimp_arm.model"}
+    assert upward({"rimp_arm.sim": seen}) == [("rimp_arm.sim", "rimp_arm.cli")]
+    loop = {
+        "rimp_arm.a": {"rimp_arm.b"},
+        "rimp_arm.b": {"rimp_arm.c"},
+        "rimp_arm.c": {"rimp_arm.a"},
+    }
+    assert cycles(loop) == [["rimp_arm.a", "rimp_arm.b", "rimp_arm.c"]]
+    assert cycles({"rimp_arm.a": {"rimp_arm.b"}, "rimp_arm.b": set()}) == []

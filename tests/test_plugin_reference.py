@@ -441,9 +441,14 @@ def test_bad_config_fails_compilation(overrides, message):
 
 
 def test_rig_config_compiles():
-    """Control for the test above: the unmodified config compiles and makes data."""
+    """Control for the test above: the unmodified config compiles, makes data, and every key
+    reaches the plugin as written (read back from the compiled model)."""
     model = compile_rig()
     mujoco.MjData(model)
+    (p,) = rimp_arm.valve_params(model)
+    for key, value in CFG.items():
+        if hasattr(p, key):
+            assert getattr(p, key) == pytest.approx(value, rel=1e-12), key
 
 
 def test_supply_pressure_lives_in_plugin_state():

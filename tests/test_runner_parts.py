@@ -8,7 +8,7 @@ import pytest
 
 import rimp_arm
 from rimp_arm.controllers import REGISTRY
-from rimp_arm.plant import get_plant
+from rimp_arm.plants import get_plant
 from rimp_arm.reference import REFERENCE_TYPES
 from rimp_arm.runner import EventSchedule, load_for_run
 from rimp_arm.scenario import SCHEMA, ScenarioError

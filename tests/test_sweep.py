@@ -120,7 +120,7 @@ def test_non_batchable_keys_go_to_separate_chunks(cluster):
     grid = {"reference.speed": [0.4, 0.5], "events.0.t": [0.3, 0.6]}
     rand = {"controller.gamma": "uniform(0.02, 0.08)"}
     keys, points, _ = sweep_mod.sweep_points(
-        grid, {k: sweep_mod.parse_distribution(k, v) for k, v in rand.items()}, 2, 5
+        grid, {k: sweep_mod.parse_distribution(k, v) for k, v in rand.items()}, 2, 5, 0.001
     )
     chunks = sweep_mod.plan("pressure_drop", [None], keys, points, {"scenario.duration": 1.0})
     assert len(chunks) == 2  # one per speed, each a Batch of 4
@@ -139,7 +139,9 @@ def test_non_batchable_keys_go_to_separate_chunks(cluster):
 
 
 def test_chunks_are_balanced_and_bounded():
-    keys, points, _ = sweep_mod.sweep_points({"plant.payload_mass": [10, 20, 30, 40, 50]}, {}, 1, 0)
+    keys, points, _ = sweep_mod.sweep_points(
+        {"plant.payload_mass": [10, 20, 30, 40, 50]}, {}, 1, 0, 0.001
+    )
     chunks = sweep_mod.plan("pressure_drop", [None], keys, points, SHORT, chunk_size=2)
     assert [len(c.points) for c in chunks] == [2, 2, 1]
     chunks = sweep_mod.plan("pressure_drop", [None], keys, points, SHORT, chunk_size=4)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from rimp_arm.logs.geometry import Frames, frames
-from rimp_arm.plant import Plant, get_plant
+from rimp_arm.plants import Plant, get_plant
 
 #: record fields the sinks need beyond the engine's own (body poses)
 POSE_FIELDS = ("xpos", "xquat")

@@ -1,6 +1,32 @@
-"""The bundled plants (one module each); importing this package registers them."""
+"""The plants: the seam every arm implements (`rimp_arm.plants.base`) and the bundled arms,
+one module each. Importing this package registers them in `PLANTS`."""
 
+from rimp_arm.plants.base import (
+    PAYLOAD_EVENTS,
+    PLANT_ALIASES,
+    PLANTS,
+    Channel,
+    EventKey,
+    EventType,
+    PayloadLimits,
+    Plant,
+    get_plant,
+    register,
+)
 from rimp_arm.plants.electric import ElectricArm
 from rimp_arm.plants.hydraulic import HydraulicArm
 
-__all__ = ["ElectricArm", "HydraulicArm"]
+__all__ = [
+    "PAYLOAD_EVENTS",
+    "PLANTS",
+    "PLANT_ALIASES",
+    "Channel",
+    "ElectricArm",
+    "EventKey",
+    "EventType",
+    "HydraulicArm",
+    "PayloadLimits",
+    "Plant",
+    "get_plant",
+    "register",
+]

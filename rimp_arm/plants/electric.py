@@ -12,22 +12,17 @@ from typing import Any
 
 import numpy as np
 
+from rimp_arm.errors import ScenarioError
 from rimp_arm.model import (
     ELECTRIC_PAYLOAD_HALF_SIZE_M,
     ELECTRIC_RATED_PAYLOAD_KG,
     Sizing,
     load_model,
 )
-from rimp_arm.plant import PAYLOAD_EVENTS, PayloadLimits, Plant, register
+from rimp_arm.plants.base import PAYLOAD_EVENTS, PayloadLimits, Plant, register
 
 #: the payload: up to 3 x the rated 2.5 kg; a released one starts within 1.2 m of the waist
 PAYLOAD = PayloadLimits(ELECTRIC_RATED_PAYLOAD_KG, ELECTRIC_PAYLOAD_HALF_SIZE_M[2], 1.2, 1.5)
-
-
-def _scenario_error(msg: str):
-    from rimp_arm.scenario import ScenarioError
-
-    return ScenarioError(msg)
 
 
 @register
@@ -45,13 +40,13 @@ class ElectricArm(Plant):
     def check(cls, data: Mapping[str, Any], where: str) -> None:
         plant = data["plant"]
         if plant["supply_pressure"] is not None:
-            raise _scenario_error(
+            raise ScenarioError(
                 f"{where}: [plant].supply_pressure: the electric arm has no hydraulic supply; "
                 'allowed: leave it out (model = "rimp1000" has one)'
             )
         for key in Sizing.KEYS:
             if plant.get(key) is not None:
-                raise _scenario_error(
+                raise ScenarioError(
                     f"{where}: [plant].{key}: the electric arm has no hydraulic actuators to "
                     'size; allowed: leave it out (model = "rimp1000" or "rimp1000_rated60")'
                 )

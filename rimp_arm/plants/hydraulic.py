@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rimp_arm.errors import ScenarioError
 from rimp_arm.model import (
     HYDRAULIC_SCENES,
     PAYLOAD_HALF_SIZE_M,
@@ -20,7 +21,7 @@ from rimp_arm.model import (
     Sizing,
     load_model,
 )
-from rimp_arm.plant import (
+from rimp_arm.plants.base import (
     PAYLOAD_EVENTS,
     Channel,
     EventKey,
@@ -60,12 +61,6 @@ def _valve_config(key: str, variant: str = "rimp1000") -> float:
     return value
 
 
-def _scenario_error(msg: str):
-    from rimp_arm.scenario import ScenarioError
-
-    return ScenarioError(msg)
-
-
 def _positive(v: Any) -> bool:
     return not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) and v > 0
 
@@ -83,9 +78,9 @@ def sizing_of(plant: Mapping[str, Any]) -> Sizing | None:
 def nominal_kp(variant: str, sizing: Sizing | None) -> tuple[float, ...]:
     """1/(velocity gain of model (5)) per joint (unit current per rad/s): the inverse of the
     mean of the +0.3 and -0.3 valve-current step gains at `home` with the default payload
-    and supply (`rimp_arm.sizing.velocity_gains`), 4 significant digits. The nominal plant
+    and supply (`hydraulic_analysis.velocity_gains`), 4 significant digits. The nominal plant
     that fixed-gain laws are tuned for and adaptive ones start from."""
-    from rimp_arm.sizing import velocity_gains
+    from rimp_arm.plants.hydraulic_analysis import velocity_gains
 
     g = velocity_gains(load_model(variant, sizing=sizing), currents=(0.3, -0.3))
     out = []
@@ -135,7 +130,7 @@ class HydraulicArm(Plant):
         relief = _valve_config("relief_pressure", cls.name)
         ps = plant["supply_pressure"]
         if ps is not None and not 1e6 <= ps <= relief:
-            raise _scenario_error(
+            raise ScenarioError(
                 f"{where}: [plant].supply_pressure: must be a pressure in Pa in [1e6, "
                 f"{relief:g}] (up to the relief valve setting), got {ps!r}"
             )
@@ -148,7 +143,7 @@ class HydraulicArm(Plant):
         relief = _valve_config("relief_pressure", cls.name)
         supply = data["plant"]["supply_pressure"] or _valve_config_default_supply()
         if ev["scale"] * supply > relief:
-            raise _scenario_error(
+            raise ScenarioError(
                 f"{where}: {label}.scale: must be in (0, {relief / supply:.4g}] (the relief "
                 f"valve opens at {relief:g} Pa, the supply is {supply:g} Pa), got {ev['scale']!r}"
             )

@@ -18,6 +18,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from rimp_arm.errors import ScenarioError
+from rimp_arm.model import ALIASES
+
 if TYPE_CHECKING:
     import mujoco
 
@@ -191,8 +194,6 @@ class PayloadLimits:
 
     def check(self, plant: Mapping[str, Any], where: str) -> None:
         """Refuse (ScenarioError naming the key) a [plant] payload outside these limits."""
-        from rimp_arm.scenario import ScenarioError
-
         m = plant["payload_mass"]
         hi = self.max_ratio * self.rated_kg
         if m is not None and not self.min_kg <= m <= hi:
@@ -213,10 +214,10 @@ class PayloadLimits:
             )
 
 
-#: plant name ([scenario] model) -> class; filled by rimp_arm.plants
+#: plant name ([scenario] model) -> class; filled by the plant modules as they are imported
 PLANTS: dict[str, type[Plant]] = {}
 #: older names still accepted: "hydraulic" is the default hydraulic arm
-PLANT_ALIASES: dict[str, str] = {"hydraulic": "rimp1000"}
+PLANT_ALIASES: dict[str, str] = ALIASES
 
 
 def register(cls: type[Plant]) -> type[Plant]:
@@ -225,8 +226,8 @@ def register(cls: type[Plant]) -> type[Plant]:
 
 
 def get_plant(name: str) -> Plant:
-    import rimp_arm.plants  # noqa: F401  (registers the bundled plants)
-
+    """The plant of [scenario] model `name` (an alias resolved); the bundled plants are
+    registered by importing `rimp_arm.plants`, which is where callers get this from."""
     try:
         return PLANTS[PLANT_ALIASES.get(name, name)]()
     except KeyError:

@@ -1,0 +1,79 @@
+"""What the commands share (`run`, `sweep`, `reproduce`, `identify`): --set values, output
+paths checked before any work, and SIGINT/SIGTERM turned into one KeyboardInterrupt. Below
+the commands that use it, so that none imports another (or the CLI) for these."""
+
+from __future__ import annotations
+
+import os
+import signal
+import tempfile
+from pathlib import Path
+
+from rimp_arm.errors import ScenarioError
+from rimp_arm.scenario import parse_value
+
+
+def parse_sets(items: list[str]) -> dict:
+    """--set SECTION.KEY=VALUE items as overrides (VALUE is TOML, else a string)."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ScenarioError(f"--set {item}: use section.key=value")
+        key, value = item.split("=", 1)
+        if len(value) > 10_000:
+            raise ScenarioError(f"--set {key}: a value of {len(value)} characters; at most 10000")
+        out[key.strip()] = parse_value(value.strip(), key.strip())
+    return out
+
+
+def check_outputs(pairs: list[tuple[str, str | None]]) -> None:
+    """Refuse, before any work, output paths that cannot be written: a directory, a parent
+    that is not a writable directory, or one file named for two outputs."""
+    seen: dict[Path, str] = {}
+    for option, value in pairs:
+        if not value:
+            continue
+        path = Path(value)
+        if path.is_dir():
+            raise ScenarioError(f"{option} {value}: is a directory; give a file path")
+        parent = path.resolve().parent
+        try:  # a probe file: os.access says yes to root even where nothing can be written
+            parent.mkdir(parents=True, exist_ok=True)
+            fd, probe = tempfile.mkstemp(dir=parent, prefix=".rimp-arm-probe.")
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as exc:
+            raise ScenarioError(
+                f"{option} {value}: cannot write in {parent}: {exc.strerror}"
+            ) from None
+        key = path.resolve()
+        if key in seen:
+            raise ScenarioError(f"{option} {value}: the same file as {seen[key]}; give another")
+        seen[key] = f"{option} {value}"
+
+
+class Interrupted:
+    """SIGINT and SIGTERM raise KeyboardInterrupt once; repeats are ignored while the files
+    are finished (a second Ctrl-C must not cut the MCAP summary short)."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._old: dict[int, object] = {}
+
+    def __enter__(self) -> Interrupted:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread: leave signals alone
+                pass
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        if self.signal is not None:
+            return
+        self.signal = signum
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
