@@ -15,6 +15,7 @@ FUZZ = settings(
 )
 
 
+@pytest.mark.slow
 @FUZZ
 @given(case=set_case())
 def test_set_values_never_traceback(case):
@@ -28,6 +29,7 @@ def test_set_values_never_traceback(case):
         assert err.strip(), argv  # a message says why
 
 
+@pytest.mark.slow
 @FUZZ
 @given(data=pytest.importorskip("hypothesis.strategies").data())
 def test_mutated_files_never_traceback(data, tmp_path):

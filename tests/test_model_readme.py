@@ -94,6 +94,7 @@ def _section_rows(header_start: str, variant: str = "rimp1000") -> list[list[str
     raise AssertionError(f"no table starting {header_start!r} in {README}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", ["rimp1000", "rimp1000_rated60"])
 def test_load_pressure_table_matches_the_model(variant):
     """The Sizing table (p_L/p_s at home and in the worst pose of the bundled paths, for 0,

@@ -98,6 +98,7 @@ def test_identify_finds_flow_source_joints():
         assert j["gain_min"] > 0
 
 
+@pytest.mark.slow
 def test_reproduce_quick_writes_report(tmp_path):
     out = tmp_path / "rep"
     p = subprocess.run(
@@ -140,6 +141,7 @@ def test_reproduce_quick_writes_report(tmp_path):
     assert {"section3_pickup.png", "section3_waist_spr.png"} <= {p.name for p in pngs}
 
 
+@pytest.mark.slow
 def test_reproduce_section_4_alone_has_no_section_3(tmp_path):
     """section="4" runs and reports the hydraulic arm's claims only."""
     from rimp_arm.reproduce import reproduce
@@ -149,6 +151,7 @@ def test_reproduce_section_4_alone_has_no_section_3(tmp_path):
     assert "## Section 3" not in (tmp_path / "four" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_reproduce_on_dask_gives_the_same_report(tmp_path):
     """The reproduction through the sweeps' Dask LocalCluster (2 worker processes) gives
     the report and every metric (but wall-clock figures) of the in-process one."""

@@ -169,6 +169,7 @@ def test_sizing_per_simulation_refuses_outputs_and_unknown_keys(tmp_path):
         rimp_arm.run("painting_line", per_sim={"reference.speed": [0.4, 0.5]})
 
 
+@pytest.mark.slow
 def test_identify_takes_set(tmp_path):
     """`rimp-arm identify --set`: a soft sizing (actuator_scale 0.2, 40 kg) fits longer time
     constants than the default arm; the electric arm is refused (exit 2, names the models)."""

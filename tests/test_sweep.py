@@ -61,6 +61,7 @@ def _assert_row_is_single_run(row: pd.Series, single: dict, swept: dict) -> None
         assert _same(got, value), (key, got, value)
 
 
+@pytest.mark.slow
 def test_grid_two_controllers_rows_equal_single_runs(tmp_path):
     """The issue's test: a 3 x 4 grid (payload x supply, both per-simulation keys, so one
     Batch per controller) with two laws writes 24 rows, each equal to `rimp_arm.run` with
@@ -240,6 +241,7 @@ def _stop(procs: list[subprocess.Popen]) -> None:
                 continue
 
 
+@pytest.mark.slow
 def test_scheduler_started_by_hand_gives_the_local_table(cluster, tmp_path):
     procs, address = _free_scheduler(tmp_path)
     try:
@@ -275,6 +277,7 @@ def _running_in_group(pgid: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow
 def test_interrupt_keeps_finished_chunks_and_resume_runs_the_rest(cluster, tmp_path):
     """Ctrl-C as a terminal sends it (SIGINT to the whole process group) once the first
     chunk is written: exit 130, every process of the group gone, results.parquet holds the
