@@ -1,0 +1,51 @@
+"""Fingerprints of every bundled scenario's run: a SHA-256 of its metrics (wall-clock figures
+left out) and of its arrays at the sampling instants, per scenario. A refactoring that must
+not change behaviour prints the same lines before and after:
+
+    python benchmarks/scenario_fingerprints.py > before.txt   # on the old commit
+    python benchmarks/scenario_fingerprints.py | diff before.txt -
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+
+import rimp_arm
+from rimp_arm.scenario import bundled
+
+WALL = {"wall_time_s", "real_time_factor", "sim_seconds_per_wall_second"}
+
+
+def _clean(x):
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items() if k not in WALL}
+    if isinstance(x, list):
+        return [_clean(v) for v in x]
+    return x
+
+
+def fingerprint(name: str) -> str:
+    res = rimp_arm.run(name)
+    h = hashlib.sha256(json.dumps(_clean(res.metrics), sort_keys=True).encode())
+    for a in (
+        res.t,
+        res.ref,
+        res.psi,
+        res.err_lsb,
+        *(res.internals[k] for k in sorted(res.internals)),
+    ):
+        h.update(a.tobytes())
+    return h.hexdigest()[:16]
+
+
+def main() -> int:
+    names = sys.argv[1:] or list(bundled())
+    for name in names:
+        print(f"{name:28s} {fingerprint(name)}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
