@@ -26,6 +26,73 @@ if not (MODELS_DIR / "rimp1000").is_dir():  # running from a source tree (editab
     MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 
 SCENE_XML = MODELS_DIR / "rimp1000" / "scene.xml"
+#: the servo-valve plugin's config keys, read by servo_valve.c too (one source)
+PLUGIN_KEYS_DEF = MODELS_DIR / "plugins" / "servo_valve" / "config_keys.def"
+
+
+@dataclass(frozen=True)
+class PluginKey:
+    """One config key of the servo-valve plugin (`config_keys.def`)."""
+
+    name: str
+    kind: str  # NUM, REQ (must be given), DER (default derived), INT or WORD
+    default: float | str | None  # None for REQ and DER
+    unit: str
+    meaning: str
+
+
+def _arith(text: str) -> float:
+    """A default of config_keys.def: a number, or + - * / of numbers (as C reads it)."""
+    import ast
+
+    def ev(node):
+        if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+            return float(node.value)
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            return -ev(node.operand)
+        if isinstance(node, ast.BinOp) and isinstance(
+            node.op, ast.Add | ast.Sub | ast.Mult | ast.Div
+        ):
+            a, b = ev(node.left), ev(node.right)
+            ops = {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}
+            return a / b if isinstance(node.op, ast.Div) else ops[type(node.op)]
+        raise ValueError(f"{PLUGIN_KEYS_DEF}: default {text!r}: not arithmetic on numbers")
+
+    return ev(ast.parse(text.strip(), mode="eval").body)
+
+
+@functools.cache
+def plugin_keys() -> tuple[PluginKey, ...]:
+    """The plugin's config keys in attribute order (the compiled model stores their values
+    in this order), with defaults, units and meaning."""
+    import re
+
+    forms = {
+        "NUM": r'(\w+),\s*([^,"]+?),\s*"([^"]*)",\s*"([^"]*)"',
+        "INT": r'(\w+),\s*([^,"]+?),\s*"([^"]*)",\s*"([^"]*)"',
+        "REQ": r'(\w+),\s*"([^"]*)",\s*"([^"]*)"',
+        "DER": r'(\w+),\s*"([^"]*)",\s*"([^"]*)"',
+        "WORD": r'(\w+),\s*"([^"]*)",\s*"([^"]*)"',
+    }
+    out = []
+    for line in PLUGIN_KEYS_DEF.read_text().splitlines():
+        m = re.fullmatch(r"RIMP_(NUM|INT|REQ|DER|WORD)\((.*)\)\s*", line.strip())
+        if not m:
+            continue
+        kind, args = m.groups()
+        f = re.fullmatch(forms[kind], args)
+        if f is None:
+            raise ValueError(f"{PLUGIN_KEYS_DEF}: cannot read {line!r}")
+        g = f.groups()
+        if kind in ("NUM", "INT"):
+            out.append(PluginKey(g[0], kind, _arith(g[1]), g[2], g[3]))
+        elif kind == "WORD":
+            out.append(PluginKey(g[0], kind, g[1], "-", g[2]))
+        else:
+            out.append(PluginKey(g[0], kind, None, g[1], g[2]))
+    return tuple(out)
+
+
 #: the hydraulic arms: the paper's RIMP-1000 (the default) and the soft arm sized for a
 #: 60 kg payload at 48-50 % load pressure (models/rimp1000/README.md, "Variants")
 HYDRAULIC_SCENES = {
@@ -198,16 +265,13 @@ _SCALED = {
     "seal_damping_scale": ("seal_damping",),
 }
 _REPLACED = {"bulk_modulus": "bulk_modulus", "hose_bulk_modulus": "hose_bulk_modulus"}
-# plugin defaults of the scaled keys a model file may leave out (servo_valve.c)
-_PLUGIN_DEFAULTS = {
-    "rated_flow": 40.0 / 60000.0,
-    "spool_bandwidth": 120.0,
-    "null_leakage": 0.0,
-    "leakage": 0.0,
-    "seal_damping": 0.0,
-    "hose_volume_a": 0.0,
-    "hose_volume_b": 0.0,
-}
+
+
+def _plugin_default(key: str) -> float:
+    (k,) = [k for k in plugin_keys() if k.name == key]
+    if not isinstance(k.default, float):
+        raise KeyError(f"plugin config {key!r} has no numeric default")
+    return k.default
 
 
 def apply_sizing(root: mjcf.RootElement, sizing: Sizing) -> None:
@@ -226,7 +290,7 @@ def apply_sizing(root: mjcf.RootElement, sizing: Sizing) -> None:
             for key in keys:
                 if key == "area_b" and "area_b" not in file_values:
                     continue  # a symmetric motor: area_b follows area_a
-                base = new.get(key, float(file_values.get(key, _PLUGIN_DEFAULTS.get(key, 0.0))))
+                base = new.get(key, float(file_values.get(key, _plugin_default(key))))
                 new[key] = base * given[field_name]
         for field_name, key in _REPLACED.items():
             if field_name in given:
@@ -509,71 +573,30 @@ def valve_params(model: mujoco.MjModel) -> list[ValveParams]:
         end = model.plugin_attradr[inst + 1] if inst + 1 < model.nplugin else len(model.plugin_attr)
         # attributes are stored in the plugin's declaration order, NUL-separated
         raw = bytes(model.plugin_attr[adr:end]).split(b"\0")
-        values = {k: v.decode() for k, v in zip(_ATTRIBUTES, raw, strict=False) if v}
-
-        def cfg(key: str, default: str | None = None, values: dict = values) -> str:
-            if key not in values and default is None:
-                raise KeyError(key)
-            return values.get(key, default)  # type: ignore[return-value]
-
-        supply = float(cfg("supply_pressure", "14e6"))
-        area_a = float(cfg("area_a"))
+        names = [k.name for k in plugin_keys()]
+        values = {k: v.decode() for k, v in zip(names, raw, strict=False) if v}
+        num: dict[str, float] = {}
+        for k in plugin_keys():
+            if k.name in values and k.kind != "WORD":
+                num[k.name] = float(values[k.name])
+            elif k.kind in ("NUM", "INT"):
+                num[k.name] = float(k.default)  # type: ignore[arg-type]
+        if "area_a" not in num:
+            raise KeyError("area_a")
+        # the derived defaults, as servo_valve.c resolves them
+        num.setdefault("area_b", num["area_a"])
+        num.setdefault("relief_pressure", 1.15 * num["supply_pressure"])
+        num.setdefault("stroke", float("nan"))  # a motor has none
+        num.setdefault("length_min", float("nan"))
+        fields = {f for f in ValveParams.__dataclass_fields__ if f not in ("actuator",)}
         out.append(
             ValveParams(
                 actuator=model.actuator(i).name,
-                actuator_type=cfg("actuator_type", "cylinder"),
-                area_a=area_a,
-                area_b=float(cfg("area_b", repr(area_a))),
-                supply_pressure=supply,
-                tank_pressure=float(cfg("tank_pressure", "0")),
-                relief_pressure=float(cfg("relief_pressure", repr(1.15 * supply))),
-                rated_flow=float(cfg("rated_flow", repr(40.0 / 60000.0))),
-                rated_pressure_drop=float(cfg("rated_pressure_drop", "3.5e6")),
-                laminar_pressure=float(cfg("laminar_pressure", "1e5")),
-                bulk_modulus=float(cfg("bulk_modulus", "1.2e9")),
-                dead_volume_a=float(cfg("dead_volume_a", "5e-5")),
-                dead_volume_b=float(cfg("dead_volume_b", "5e-5")),
-                stroke=float(cfg("stroke", "nan")),
-                length_min=float(cfg("length_min", "nan")),
-                overlap=float(cfg("overlap", "0")),
-                null_leakage=float(cfg("null_leakage", "0")),
-                leakage=float(cfg("leakage", "0")),
-                spool_bandwidth=float(cfg("spool_bandwidth", "120")),
-                hose_volume_a=float(cfg("hose_volume_a", "0")),
-                hose_volume_b=float(cfg("hose_volume_b", "0")),
-                hose_bulk_modulus=float(cfg("hose_bulk_modulus", "0.5e9")),
-                seal_damping=float(cfg("seal_damping", "0")),
+                actuator_type=values.get("actuator_type", "cylinder"),
+                **{k: v for k, v in num.items() if k in fields},
             )
         )
     return out
-
-
-# declaration order of the plugin's attributes (servo_valve.c, kAttributes)
-_ATTRIBUTES = (
-    "supply_pressure",
-    "tank_pressure",
-    "relief_pressure",
-    "rated_flow",
-    "rated_pressure_drop",
-    "spool_bandwidth",
-    "laminar_pressure",
-    "area_a",
-    "area_b",
-    "stroke",
-    "length_min",
-    "dead_volume_a",
-    "dead_volume_b",
-    "bulk_modulus",
-    "leakage",
-    "substeps",
-    "actuator_type",
-    "overlap",
-    "null_leakage",
-    "hose_volume_a",
-    "hose_volume_b",
-    "hose_bulk_modulus",
-    "seal_damping",
-)
 
 
 def static_actuator_forces(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

@@ -28,6 +28,7 @@ puts the piston off mid-stroke so that V_A and V_B differ strongly (1.7e-3 vs 5.
 
 from __future__ import annotations
 
+import math
 import time
 
 import mujoco
@@ -506,3 +507,52 @@ if __name__ == "__main__":  # prints the figures
             f"substeps {sub:2d}: spool {e['spool']:.2e}  p_A {100 * e['p_A']:.3f}%  "
             f"p_B {100 * e['p_B']:.3f}%  force {100 * e['force']:.3f}%  dqvel {dqvel:.1e}"
         )
+
+
+def _key_table(text: str) -> dict[str, str]:
+    """key -> default cell of the plugin README's config-key table."""
+    import re
+
+    rows = text[text.index("| key | unit | default |") :].splitlines()[2:]
+    table = {}
+    for row in rows:
+        if not row.startswith("|"):
+            break
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        for key in re.findall(r"`(\w+)`", cells[0]):
+            table[key] = cells[2]
+    return table
+
+
+def _table_mismatches(table: dict[str, str]) -> list[str]:
+    import re
+
+    from rimp_arm.model import plugin_keys
+
+    keys = {k.name: k for k in plugin_keys()}
+    bad = sorted(set(table) ^ set(keys))
+    for name, k in keys.items():
+        if name not in table:
+            continue
+        if k.kind in ("NUM", "INT"):
+            m = re.match(r"([\d.]+(?:e[+-]?\d+)?)(?:/([\d.]+))?", table[name])
+            value = float(m.group(1)) / (float(m.group(2)) if m.group(2) else 1.0) if m else None
+            if value is None or not math.isclose(value, k.default, rel_tol=1e-12):
+                bad.append(name)
+        elif k.kind == "REQ" and table[name] != "none":
+            bad.append(name)
+    return bad
+
+
+def test_config_keys_table_is_the_plugins_own():
+    """One source for the config keys: config_keys.def (read by servo_valve.c and by
+    rimp_arm.model). The plugin README's key table lists exactly its keys, with its
+    defaults; a key decoded in the wrong order would fail test_rig_config_compiles."""
+    from rimp_arm.model import MODELS_DIR
+
+    table = _key_table((MODELS_DIR / "plugins" / "servo_valve" / "README.md").read_text())
+    assert _table_mismatches(table) == []
+    # negative controls: a wrong default, a missing key and an unknown one are reported
+    assert _table_mismatches({**table, "bulk_modulus": "0.7e9"}) == ["bulk_modulus"]
+    less = {k: v for k, v in table.items() if k != "seal_damping"}
+    assert _table_mismatches({**less, "viscosity": "0"}) == ["seal_damping", "viscosity"]

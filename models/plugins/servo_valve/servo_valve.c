@@ -71,16 +71,38 @@ typedef struct {
   int actuator;                // actuator id
 } rimp_config;
 
+// the attributes, in the order of config_keys.def (also read by rimp_arm.model)
+#define RIMP_NAME(k, ...) #k,
+#define RIMP_NUM RIMP_NAME
+#define RIMP_REQ RIMP_NAME
+#define RIMP_DER RIMP_NAME
+#define RIMP_INT RIMP_NAME
+#define RIMP_WORD RIMP_NAME
 static const char* kAttributes[] = {
-    "supply_pressure", "tank_pressure",    "relief_pressure",
-    "rated_flow",      "rated_pressure_drop", "spool_bandwidth",
-    "laminar_pressure", "area_a",          "area_b",
-    "stroke",          "length_min",       "dead_volume_a",
-    "dead_volume_b",   "bulk_modulus",     "leakage",
-    "substeps",        "actuator_type",    "overlap",
-    "null_leakage",    "hose_volume_a",    "hose_volume_b",
-    "hose_bulk_modulus", "seal_damping",
+#include "config_keys.def"
 };
+#undef RIMP_NUM
+#undef RIMP_REQ
+#undef RIMP_DER
+#undef RIMP_INT
+#undef RIMP_WORD
+#undef RIMP_NAME
+// ATTR_<key>: a key's index in kAttributes
+#define RIMP_INDEX(k, ...) ATTR_##k,
+#define RIMP_NUM RIMP_INDEX
+#define RIMP_REQ RIMP_INDEX
+#define RIMP_DER RIMP_INDEX
+#define RIMP_INT RIMP_INDEX
+#define RIMP_WORD RIMP_INDEX
+enum {
+#include "config_keys.def"
+};
+#undef RIMP_NUM
+#undef RIMP_REQ
+#undef RIMP_DER
+#undef RIMP_INT
+#undef RIMP_WORD
+#undef RIMP_INDEX
 #define RIMP_NATTR ((int)(sizeof(kAttributes) / sizeof(kAttributes[0])))
 
 // reads an attribute; returns 0 if absent (value untouched), 1 if read, -1 if
@@ -127,38 +149,34 @@ static int find_actuator(const mjModel* m, int instance) {
 // fills c from the model; returns 0 on success, -1 (after a warning) on error
 static int config_from_model(const mjModel* m, int instance, rimp_config* c) {
   memset(c, 0, sizeof(*c));
-  c->supply_pressure = 14e6;
-  c->tank_pressure = 0.0;
-  c->relief_pressure = -1.0;  // default: 1.15 x supply, resolved below
-  c->rated_flow = 40.0 / 60000.0;
-  c->rated_pressure_drop = 3.5e6;
-  c->spool_bandwidth = 120.0;
-  c->laminar_pressure = 1e5;
-  c->area_a = -1.0;  // required
-  c->area_b = -1.0;  // default: area_a
-  c->stroke = -1.0;  // required
-  c->length_min = NAN;  // required
-  c->dead_volume_a = 5e-5;
-  c->dead_volume_b = 5e-5;
-  c->bulk_modulus = 1.2e9;
-  c->leakage = 0.0;
-  c->overlap = 0.0;
-  c->null_leakage = 0.0;
-  c->hose_volume_a = 0.0;
-  c->hose_volume_b = 0.0;
-  c->hose_bulk_modulus = 0.5e9;
-  c->seal_damping = 0.0;
-  double substeps = 8.0;
+  // defaults (config_keys.def); -1 / NAN mark the required and derived keys
+#define RIMP_NUM(k, d, ...) c->k = (d);
+#define RIMP_REQ(k, ...) c->k = -1.0;
+#define RIMP_DER(k, ...) c->k = -1.0;
+#define RIMP_INT(k, d, ...) double k = (d);
+#define RIMP_WORD(k, ...)
+#include "config_keys.def"
+#undef RIMP_NUM
+#undef RIMP_REQ
+#undef RIMP_DER
+#undef RIMP_INT
+#undef RIMP_WORD
+  c->length_min = NAN;
 
   double* slots[] = {
-      &c->supply_pressure, &c->tank_pressure,    &c->relief_pressure,
-      &c->rated_flow,      &c->rated_pressure_drop, &c->spool_bandwidth,
-      &c->laminar_pressure, &c->area_a,          &c->area_b,
-      &c->stroke,          &c->length_min,       &c->dead_volume_a,
-      &c->dead_volume_b,   &c->bulk_modulus,     &c->leakage,
-      &substeps,           NULL /* actuator_type: a word, read below */,
-      &c->overlap,         &c->null_leakage,     &c->hose_volume_a,
-      &c->hose_volume_b,   &c->hose_bulk_modulus, &c->seal_damping,
+#define RIMP_SLOT(k, ...) &c->k,
+#define RIMP_NUM RIMP_SLOT
+#define RIMP_REQ RIMP_SLOT
+#define RIMP_DER RIMP_SLOT
+#define RIMP_INT(k, ...) &k,
+#define RIMP_WORD(k, ...) NULL, /* a word, read below */
+#include "config_keys.def"
+#undef RIMP_NUM
+#undef RIMP_REQ
+#undef RIMP_DER
+#undef RIMP_INT
+#undef RIMP_WORD
+#undef RIMP_SLOT
   };
   int have[RIMP_NATTR];
   for (int i = 0; i < RIMP_NATTR; i++) {
@@ -202,18 +220,18 @@ static int config_from_model(const mjModel* m, int instance, rimp_config* c) {
                 "dyntype=\"none\", has actdim %d", name, m->actuator_actnum[c->actuator]);
     return -1;
   }
-  REQUIRE(have[7] == 1, "area_a", "given (m^2 for a cylinder, m^3/rad for a motor)");
+  REQUIRE(have[ATTR_area_a] == 1, "area_a", "given (m^2 for a cylinder, m^3/rad for a motor)");
   if (c->motor) {
-    REQUIRE(!have[9], "stroke", "absent for actuator_type 'motor' (constant volumes)");
-    REQUIRE(!have[10], "length_min", "absent for actuator_type 'motor' (constant volumes)");
+    REQUIRE(!have[ATTR_stroke], "stroke", "absent for actuator_type 'motor' (constant volumes)");
+    REQUIRE(!have[ATTR_length_min], "length_min", "absent for actuator_type 'motor' (constant volumes)");
     c->stroke = 1.0;  // unused
     c->length_min = 0.0;
   } else {
-    REQUIRE(have[9] == 1, "stroke", "given for a cylinder (m)");
-    REQUIRE(have[10] == 1, "length_min", "given for a cylinder (actuator length at full retraction, m)");
+    REQUIRE(have[ATTR_stroke] == 1, "stroke", "given for a cylinder (m)");
+    REQUIRE(have[ATTR_length_min] == 1, "length_min", "given for a cylinder (actuator length at full retraction, m)");
   }
-  if (!have[8]) c->area_b = c->area_a;
-  if (!have[2]) c->relief_pressure = 1.15 * c->supply_pressure;
+  if (!have[ATTR_area_b]) c->area_b = c->area_a;
+  if (!have[ATTR_relief_pressure]) c->relief_pressure = 1.15 * c->supply_pressure;
 
   REQUIRE(c->supply_pressure > c->tank_pressure, "supply_pressure", "> tank_pressure (Pa)");
   REQUIRE(c->tank_pressure >= 0.0, "tank_pressure", ">= 0 (gauge Pa)");
