@@ -190,7 +190,7 @@ class ModelReferenceLaw(ContinuousController):
                 "omega": omega, "xi": xi}  # fmt: skip
 
     def adapt(self, x: np.ndarray, k: np.ndarray, s: Mapping[str, np.ndarray]) -> np.ndarray:
-        """K' (..., nk); the law's extra states' derivatives go in `self._dextra`."""
+        """K' (..., nk); a law with extra states gives their derivatives in `extra_dot`."""
         return np.zeros_like(k)
 
     def extra_dot(self, x: np.ndarray, s: Mapping[str, np.ndarray]) -> np.ndarray | None:

@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from rimp_arm.model import JOINTS
+
 SCENARIO = "pressure_drop"
 #: (label, controller): the laws mapped
 LAWS = (
@@ -53,7 +55,6 @@ VERY_RARELY = 0.95  # the 1-LSB claim: at least 95% of instants within 1 LSB
 #: the largest omega_max h (highest oil-column mode, rad/s, times the physics step) at which
 #: a cell counts as resolved: 90% of the symplectic-Euler limit 2
 RESOLVED_OMEGA_H = 1.8
-JOINTS = ("waist", "shoulder", "elbow")
 
 
 @dataclass

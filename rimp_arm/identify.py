@@ -76,9 +76,10 @@ class PathIdentification:
     gain: np.ndarray
     dominance: np.ndarray
     excitation: float
+    joints: tuple[str, ...] = ()  # names of the columns (the plant's joints)
 
     def summary(self) -> dict:
-        joints = ("waist", "shoulder", "elbow")
+        joints = self.joints or tuple(f"joint{j}" for j in range(self.gain.shape[1]))
         out = {
             "scenario": self.scenario,
             "window_s": self.window_s,
@@ -116,6 +117,7 @@ def identify_path(
     window_s: float = 0.5,
     scenario: str = "",
     excitation: float = 0.0,
+    joints: tuple[str, ...] = (),
 ) -> PathIdentification:
     """Fit model (3) per joint in consecutive windows of a 1 kHz record.
 
@@ -139,4 +141,6 @@ def identify_path(
             num[j] += ((fit.g_per_unit * 0.5 * (vv[1:] + vv[:-1])) ** 2).sum()
             den[j] += ((fit.J_per_unit * np.diff(vv) / dt) ** 2).sum()
     t = (np.arange(nwin) + 0.5) * window_s
-    return PathIdentification(scenario, window_s, t, tau, gain, np.sqrt(num / den), excitation)
+    return PathIdentification(
+        scenario, window_s, t, tau, gain, np.sqrt(num / den), excitation, tuple(joints)
+    )

@@ -1,8 +1,10 @@
-"""The plant: composes the RIMP-1000-class arm with PyMJCF and compiles it.
+"""The arms' models: composes the hydraulic RIMP-1000 arms and the d-c motor arm with
+PyMJCF and compiles them (cached), and reads their compiled parameters back.
 
-The static files (`models/rimp1000/rimp1000.xml`, `scene.xml`) open in any MuJoCo viewer.
-Variants are composed here with `dm_control.mjcf`: the payload (a free body welded to the
-forearm by the equality `payload_weld`) and, later, the electric drive.
+The static files (`models/rimp1000/*.xml`, `models/electric_arm/*.xml`) open in any MuJoCo
+viewer. What varies is composed here with `dm_control.mjcf`: the payload (a free body
+welded to the forearm by the equality `payload_weld`), the supply pressure and the
+actuator sizing (`Sizing`).
 """
 
 from __future__ import annotations
@@ -290,7 +292,9 @@ def apply_sizing(root: mjcf.RootElement, sizing: Sizing) -> None:
             for key in keys:
                 if key == "area_b" and "area_b" not in file_values:
                     continue  # a symmetric motor: area_b follows area_a
-                base = new.get(key, float(file_values.get(key, _plugin_default(key))))
+                base = new.get(key)
+                if base is None:
+                    base = float(file_values[key]) if key in file_values else _plugin_default(key)
                 new[key] = base * given[field_name]
         for field_name, key in _REPLACED.items():
             if field_name in given:

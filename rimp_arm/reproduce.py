@@ -15,7 +15,7 @@ import numpy as np
 
 from rimp_arm.controllers import Controller
 from rimp_arm.identify import PathIdentification, identify_path
-from rimp_arm.model import HYDRAULIC_SCENES, physics_timestep
+from rimp_arm.model import HYDRAULIC_SCENES, JOINTS, physics_timestep
 from rimp_arm.plants import get_plant
 from rimp_arm.reproduce3 import claim_lines
 from rimp_arm.runner import RunResult, SinkBase, load_for_run, run_scenario
@@ -39,7 +39,6 @@ CONDITIONS: dict[str, str] = {
     "payload pickup": "payload_pickup",
     "combined": "combined_fault",
 }
-JOINTS = ("waist", "shoulder", "elbow")
 VERY_RARELY = 0.95  # "very rarely exceeded one bit": at least 95% of instants within 1 LSB
 
 
@@ -277,7 +276,9 @@ def identify(
     run_scenario(scn, sinks=[sink], wrap_controller=Excited)
     u, v = np.concatenate(sink.u), np.concatenate(sink.v)
     step = physics_timestep(scn["scenario"]["model"])
-    return identify_path(u, v, step, window_s, scenario=scn.name, excitation=excitation)
+    return identify_path(
+        u, v, step, window_s, scenario=scn.name, excitation=excitation, joints=JOINTS
+    )
 
 
 def _identify_table(s: Mapping[str, Any]) -> list[str]:

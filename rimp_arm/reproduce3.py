@@ -15,10 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from rimp_arm.model import physics_timestep
+from rimp_arm.model import JOINTS, physics_timestep
 from rimp_arm.runner import RunResult, load_for_run, run_scenario
 
-JOINTS = ("waist", "shoulder", "elbow")
 #: the laws of sections 2-3 and the baselines, (label, controller, parameters)
 LAWS3: list[tuple[str, str, dict[str, Any]]] = [
     ("(6) fixed gains", "pd_fixed", {}),

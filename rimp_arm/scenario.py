@@ -133,7 +133,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "nsim": Key(_int(1, 100_000), "an integer in 1..100000", 1),
     },
     "plant": {
-        # the model's own range is checked by its plant (Plant.check_plant)
+        # the model's own range is checked by its plant (Plant.check)
         "supply_pressure": Key(_num(0.0), "a pressure in Pa > 0", None),
         "payload_mass": Key(_num(0.0), "a mass in kg > 0", None),
         # actuator sizing relative to the model file (hydraulic arms; rimp_arm.model.Sizing)

@@ -8,7 +8,8 @@ values (tests/test_sweep.py). Finished chunks are written as one Parquet part fi
 an interrupt keeps them and `--resume` runs only the rest.
 
 Heavy imports (pandas, dask, matplotlib, the runner) are inside functions: `import rimp_arm`
-imports this module (to export `sweep`) and must stay cheap.
+imports this module (to export `sweep`); it loads no more than rimp_arm.model already has
+(mujoco, dm_control).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rimp_arm.model import JOINTS
+
 if TYPE_CHECKING:
     import pandas as pd
 
@@ -41,7 +44,6 @@ if TYPE_CHECKING:
 DEFAULT_CHUNK = 64
 #: the wall-clock figures of a row are its chunk's (the batch shares the clock)
 WALL_COLUMNS = ("wall_time_s", "real_time_factor", "sim_seconds_per_wall_second")
-JOINT_NAMES = ("waist", "shoulder", "elbow")  # rimp_arm.model.JOINTS, without importing mujoco
 DISTRIBUTIONS = "uniform(LO,HI) | normal(MU,SD) | choice(A,B,...)"
 #: keys drawn from uniform/normal that must lie on the physics grid (rounded to it)
 _TIME_KEY = re.compile(r"^(events\.\d+\.t|scenario\.duration|controller\.period)$")
@@ -357,7 +359,7 @@ def flatten_metrics(m: Mapping[str, Any]) -> dict[str, Any]:
             out[f"events.{i}.{when}.n"] = w.get("n", 0)
             for k, v in w.items():
                 if k != "n":
-                    for joint, x in zip(JOINT_NAMES, v, strict=True):
+                    for joint, x in zip(JOINTS, v, strict=True):
                         out[f"events.{i}.{when}.{k}.{joint}"] = _value(x)
     return out
 
@@ -630,7 +632,7 @@ def robustness_map(df: pd.DataFrame, kx: str, ky: str) -> dict[str, Any]:
     pooled over the cell's runs, of the worst joint; a cell is robust when >= 95%."""
     ix, xl = _cells(df[kx].to_numpy(float))
     iy, yl = _cells(df[ky].to_numpy(float))
-    within = np.stack([df[f"joints.{j}.within_1lsb"].to_numpy(float) for j in JOINT_NAMES], 1)
+    within = np.stack([df[f"joints.{j}.within_1lsb"].to_numpy(float) for j in JOINTS], 1)
     laws = list(dict.fromkeys(df["controller"]))
     maps = {}
     for law in laws:
@@ -651,8 +653,8 @@ def _plots(df: pd.DataFrame, out: Path, keys: list[str]) -> list[str]:
 
     laws = list(dict.fromkeys(df["controller"]))
     metrics = [
-        *(f"joints.{j}.within_1lsb" for j in JOINT_NAMES),
-        *(f"joints.{j}.max_abs_error_lsb" for j in JOINT_NAMES),
+        *(f"joints.{j}.within_1lsb" for j in JOINTS),
+        *(f"joints.{j}.max_abs_error_lsb" for j in JOINTS),
         "tool_path_rms_mm",
     ]
     files = []
@@ -739,7 +741,7 @@ def write_summary(
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for law, d in df.groupby("controller", sort=False):
-            for j in JOINT_NAMES:
+            for j in JOINTS:
                 w = d[f"joints.{j}.within_1lsb"].to_numpy(float)
                 mx = d[f"joints.{j}.max_abs_error_lsb"].to_numpy(float)
                 lines.append(

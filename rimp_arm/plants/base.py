@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rimp_arm.errors import ScenarioError
-from rimp_arm.model import ALIASES
+from rimp_arm.model import ALIASES, JOINTS
 
 if TYPE_CHECKING:
     import mujoco
@@ -97,7 +97,7 @@ class Plant:
 
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
-    joints: ClassVar[tuple[str, ...]] = ("waist", "shoulder", "elbow")
+    joints: ClassVar[tuple[str, ...]] = JOINTS
     #: per-joint channels beyond position, velocity, command and actuator force
     channels: ClassVar[tuple[Channel, ...]] = ()
     #: the events this plant supports, by scenario `type`

@@ -15,11 +15,12 @@ import numpy as np
 
 from rimp_arm.errors import ScenarioError
 from rimp_arm.model import (
-    HYDRAULIC_SCENES,
+    JOINTS,
     PAYLOAD_HALF_SIZE_M,
     RATED_PAYLOAD,
     Sizing,
     load_model,
+    valve_params,
 )
 from rimp_arm.plants.base import (
     PAYLOAD_EVENTS,
@@ -51,13 +52,9 @@ PAYLOAD_RATED60 = PayloadLimits(RATED_PAYLOAD["rimp1000_rated60"], PAYLOAD_HALF_
 
 @functools.cache
 def _valve_config(key: str, variant: str = "rimp1000") -> float:
-    """A config value every valve of the model file sets explicitly (rimp1000.xml)."""
-    import xml.etree.ElementTree as ET
-
-    scene = HYDRAULIC_SCENES[variant]
-    root = ET.parse(scene.parent / f"{variant}.xml").getroot()
-    values = {float(c.get("value")) for c in root.iter("config") if c.get("key") == key}
-    (value,) = values  # the same for every valve (README)
+    """A config value every valve of the compiled model has (the same for each, README):
+    read from the compiled model, the one source of the relief and supply settings."""
+    (value,) = {getattr(p, key) for p in valve_params(load_model(variant))}
     return value
 
 
@@ -84,7 +81,7 @@ def nominal_kp(variant: str, sizing: Sizing | None) -> tuple[float, ...]:
 
     g = velocity_gains(load_model(variant, sizing=sizing), currents=(0.3, -0.3))
     out = []
-    for name in ("waist", "shoulder", "elbow"):
+    for name in JOINTS:
         kp = 2.0 / (g[(name, 0.3)].gain + g[(name, -0.3)].gain)
         out.append(float(f"{kp:.4g}"))
     return tuple(out)
