@@ -1,9 +1,18 @@
 """rimp-arm: a MuJoCo testbed for decentralised adaptive control of robot arms (a hydraulic
 RIMP-1000-class arm and a d-c motor arm), after Malinowski."""
 
-from rimp_arm._plugin import PluginVersionError, load_plugin
-from rimp_arm._version import __version__
-from rimp_arm.model import (
+try:  # the laws live in the top-level controllers/, mapped into the package on install
+    import rimp_arm.controllers  # noqa: F401
+except ModuleNotFoundError as _exc:  # the source tree shadows a wheel install
+    raise ImportError(
+        f"rimp_arm was imported from {__path__[0]}, a source tree without its install "
+        "mapping (controllers/, models/, the built plugin): run from another directory, or "
+        "install the tree editable (`make`, or pip install --no-build-isolation -e .)"
+    ) from _exc
+
+from rimp_arm._plugin import PluginVersionError, load_plugin  # noqa: E402
+from rimp_arm._version import __version__  # noqa: E402
+from rimp_arm.model import (  # noqa: E402
     JOINTS,
     hold_pressures,
     load_model,
@@ -13,7 +22,7 @@ from rimp_arm.model import (
     supply_pressure_adr,
     valve_params,
 )
-from rimp_arm.sweep import sweep  # the function; the module stays in sys.modules
+from rimp_arm.sweep import sweep  # noqa: E402  (the function; the module stays in sys.modules)
 
 
 def run(scenario: str, **overrides):

@@ -18,6 +18,7 @@ from pathlib import Path
 from hypothesis import strategies as st
 
 import rimp_arm.cli
+from rimp_arm.scenario import SCENARIOS_DIR
 
 KEYS = [
     "scenario.duration",
@@ -124,7 +125,7 @@ def set_case(draw) -> tuple[list[str], bool]:
     return argv, invalid
 
 
-BUNDLED = Path(rimp_arm.cli.__file__).resolve().parent.parent / "scenarios"
+BUNDLED = SCENARIOS_DIR  # through the package: the same in an editable and a wheel install
 
 
 @st.composite

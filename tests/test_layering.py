@@ -44,7 +44,7 @@ def test_detector_sees_imports():
 
 # --------------------------------------------------------------------------- the layers
 
-ROOT = Path(rimp_arm.__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parent.parent  # the source tree: what the layers are of
 #: lowest first; a module may import its own layer and those below, never one above
 LAYERS: list[tuple[str, set[str]]] = [
     ("base", {"errors", "files", "identify", "_version", "_plugin", "controllers"}),
