@@ -27,7 +27,6 @@ sweep_mod = sys.modules["rimp_arm.sweep"]  # `rimp_arm.sweep` is the function
 WALL = list(sweep_mod.WALL_COLUMNS)
 # pressure_drop cut to 1 s with its supply step at 0.5 s: the sweeps stay fast
 SHORT = {"scenario.duration": 1.0, "events.0.t": 0.5}
-REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -295,7 +294,7 @@ def test_interrupt_keeps_finished_chunks_and_resume_runs_the_rest(cluster, tmp_p
     argv += ["--set", "scenario.duration=3.0", "--set", "events.0.t=1.0", "--chunk-size", "2"]
     argv += ["--workers", "1"]
     p = subprocess.Popen(
-        argv, cwd=REPO, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        argv, cwd=tmp_path, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
         start_new_session=True,
     )  # fmt: skip
     try:
