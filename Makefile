@@ -15,7 +15,9 @@ $(BIN)/python:
 # models and scenarios are used where they are; importing rimp_arm rebuilds the C plugin
 # when its source changed. No build isolation, so the build tools live in the venv and
 # the import-time rebuild finds them.
-$(STAMP): $(BIN)/python pyproject.toml CMakeLists.txt
+# the package's folders too: the editable install maps each module to its file, so a module
+# added, moved or removed (a folder's entries change) needs a reinstall
+$(STAMP): $(BIN)/python pyproject.toml CMakeLists.txt rimp_arm $(filter-out %/__pycache__/,$(wildcard rimp_arm/*/))
 	$(BIN)/python -m pip install --quiet "scikit-build-core>=0.10" "mujoco==4.0.1" cmake ninja
 	$(BIN)/python -m pip install --quiet --no-build-isolation -e ".[test]"
 	@touch $(STAMP)

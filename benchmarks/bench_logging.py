@@ -22,8 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from rimp_arm.engine.runner import load_for_run, run_scenario
 from rimp_arm.logs import McapSink, RerunSink
-from rimp_arm.runner import load_for_run, run_scenario
 
 
 class Timed:

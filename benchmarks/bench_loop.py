@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from rimp_arm.runner import Episode, SinkBase, load_for_run, run_scenario
+from rimp_arm.engine.runner import Episode, SinkBase, load_for_run, run_scenario
 from rimp_arm.sim import RECORD
 
 

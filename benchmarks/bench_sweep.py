@@ -5,7 +5,7 @@
 
 1. Throughput per core (one process, Batch nthread 1, as a Dask worker runs a chunk) of
    one single run against Batches of 8..128 simulations of the same 20 s scenario, model
-   compile and setup included: what DEFAULT_CHUNK in rimp_arm/sweep.py is chosen from.
+   compile and setup included: what DEFAULT_CHUNK in rimp_arm/studies/sweep.py is chosen from.
 2. `rimp_arm.sweep` of --nsim simulations (payload and supply drawn at random) on a
    LocalCluster with one worker per core: wall time (cluster start included) and the
    throughput per core against the single run of part 1.
@@ -22,8 +22,8 @@ import time
 import numpy as np
 
 import rimp_arm
-from rimp_arm.runner import load_batch, load_for_run
-from rimp_arm.sweep import DEFAULT_CHUNK, run_chunk
+from rimp_arm.engine.runner import load_batch, load_for_run
+from rimp_arm.studies.sweep import DEFAULT_CHUNK, run_chunk
 
 SCENARIO = "pressure_drop"  # supply -20% at 5 s
 

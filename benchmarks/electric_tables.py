@@ -25,9 +25,9 @@ import mujoco
 import numpy as np
 
 import rimp_arm
+from rimp_arm.engine.runner import build_reference, load_for_run
 from rimp_arm.model import ELECTRIC_RATED_PAYLOAD_KG, HOME_QPOS, JOINTS, rigid_payload_model
 from rimp_arm.reference import ArmGeometry
-from rimp_arm.runner import build_reference, load_for_run
 
 SCENARIOS = (
     "electric_painting_line",

@@ -17,7 +17,7 @@ import numpy as np
 
 import rimp_arm
 from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD
-from rimp_arm.sizing import (
+from rimp_arm.studies.sizing import (
     hydraulic_modes,
     lowest_mode_on_paths,
     static_load,
@@ -111,7 +111,7 @@ def gains_table(variant: str) -> list[str]:
 
 def identify_rows(variant: str) -> list[tuple[float, str, dict]]:
     """`rimp-arm identify` (excitation 0.1, 1 s windows) per payload fraction and path."""
-    from rimp_arm.reproduce import identify
+    from rimp_arm.studies.reproduce import identify
 
     out = []
     for frac in FRACTIONS:

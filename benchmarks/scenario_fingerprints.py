@@ -13,7 +13,7 @@ import json
 import sys
 
 import rimp_arm
-from rimp_arm.scenario import bundled
+from rimp_arm.config.scenario import bundled
 
 WALL = {"wall_time_s", "real_time_factor", "sim_seconds_per_wall_second"}
 

@@ -22,12 +22,12 @@ from rimp_arm.model import (  # noqa: E402
     supply_pressure_adr,
     valve_params,
 )
-from rimp_arm.sweep import sweep  # noqa: E402  (the function; the module stays in sys.modules)
+from rimp_arm.studies.sweep import sweep  # noqa: E402  (the function; the module stays in sys.modules)
 
 
 def run(scenario: str, **overrides):
-    """Run a scenario (bundled name or TOML path); see rimp_arm.runner.run."""
-    from rimp_arm.runner import run as _run
+    """Run a scenario (bundled name or TOML path); see rimp_arm.engine.runner.run."""
+    from rimp_arm.engine.runner import run as _run
 
     return _run(scenario, **overrides)
 

@@ -10,9 +10,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from rimp_arm.config.options import Interrupted, check_outputs, parse_sets
+from rimp_arm.config.scenario import ScenarioError, bundled
 from rimp_arm.files import write_json_atomic
-from rimp_arm.options import Interrupted, check_outputs, parse_sets
-from rimp_arm.scenario import ScenarioError, bundled
 
 EXIT_USAGE = 2
 
@@ -82,7 +82,7 @@ def _log_sinks(args: argparse.Namespace) -> tuple[list, list[str]]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from rimp_arm.runner import format_table, load_for_run, run_scenario
+    from rimp_arm.engine.runner import format_table, load_for_run, run_scenario
 
     def note(msg: str) -> None:
         if not args.quiet:
@@ -178,9 +178,9 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
+    from rimp_arm.config.scenario import load
     from rimp_arm.controllers import REGISTRY
     from rimp_arm.plants import PLANTS
-    from rimp_arm.scenario import load
 
     names = [*bundled(), *REGISTRY, *PLANTS]
     w = max(len(n) for n in names) + 2
@@ -245,10 +245,10 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("path", metavar="PATH.rrd")
     v.add_argument("--print-command", action="store_true", help=argparse.SUPPRESS)
     v.set_defaults(func=cmd_view)
-    from rimp_arm.reproduce import add_parsers
+    from rimp_arm.studies.reproduce import add_parsers
 
     add_parsers(sub)  # reproduce, identify
-    from rimp_arm.sweep import add_parsers as _sweep
+    from rimp_arm.studies.sweep import add_parsers as _sweep
 
     _sweep(sub)
     return p

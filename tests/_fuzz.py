@@ -18,7 +18,7 @@ from pathlib import Path
 from hypothesis import strategies as st
 
 import rimp_arm.cli
-from rimp_arm.scenario import SCENARIOS_DIR
+from rimp_arm.config.scenario import SCENARIOS_DIR
 
 KEYS = [
     "scenario.duration",

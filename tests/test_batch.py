@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import rimp_arm
-from rimp_arm.scenario import ScenarioError
+from rimp_arm.config.scenario import ScenarioError
 
 WALL = ("wall_time_s", "real_time_factor", "sim_seconds_per_wall_second")
 

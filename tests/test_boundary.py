@@ -1,4 +1,4 @@
-"""The boundary map (rimp_arm.boundary): its verdicts on hand-made cells (each can come out
+"""The boundary map (rimp_arm.studies.boundary): its verdicts on hand-made cells (each can come out
 either way), and the physics-step criterion that marks cells as unresolved, checked
 against runs at a 4x finer step (with the negative control: a cell beyond it differs)."""
 
@@ -11,7 +11,7 @@ import pytest
 
 import rimp_arm
 import rimp_arm.model as model_mod
-from rimp_arm.boundary import RESOLVED_OMEGA_H, boundary_frequency, judge_nyquist
+from rimp_arm.studies.boundary import RESOLVED_OMEGA_H, boundary_frequency, judge_nyquist
 
 
 def cell(mode_hz: float, period: float, meets: bool, resolved: bool = True, law: str = "L"):
@@ -55,7 +55,7 @@ def test_boundary_frequency_is_where_every_higher_cell_meets():
 
 
 def _omega_h(scale: float, kg: float) -> float:
-    from rimp_arm.sizing import modes_on_paths
+    from rimp_arm.studies.sizing import modes_on_paths
 
     m = model_mod.load_model(
         "rimp1000", payload_mass=kg, sizing=model_mod.Sizing(actuator_scale=scale)

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import rimp_arm
+from rimp_arm.config.scenario import ScenarioError
 from rimp_arm.controllers import REGISTRY
+from rimp_arm.engine.runner import build_reference, load_for_run, quantise, run_scenario
 from rimp_arm.reference import ArmGeometry
-from rimp_arm.runner import build_reference, load_for_run, quantise, run_scenario
-from rimp_arm.scenario import ScenarioError
 
 SECTION3 = [
     "pd_fixed",
@@ -179,7 +179,7 @@ def test_nominal_inertias_of_the_laws_are_the_models():
 def test_batch_mixes_tachometer_and_filtered_velocity():
     """Simulations of one batch may read velocity differently (a per-simulation law
     parameter); each equals its single run."""
-    from rimp_arm.runner import load_batch
+    from rimp_arm.engine.runner import load_batch
 
     over = {"scenario.duration": 0.5}
     batch = run_scenario(

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 import rimp_arm
-from rimp_arm import scenario as scenario_mod
+from rimp_arm.config import scenario as scenario_mod
+from rimp_arm.config.scenario import ScenarioError
 from rimp_arm.controllers import REGISTRY
+from rimp_arm.engine.runner import Sink, SinkBase, load_for_run, quantise, run_scenario
 from rimp_arm.reference import ArmGeometry, UnreachableError
-from rimp_arm.runner import Sink, SinkBase, load_for_run, quantise, run_scenario
-from rimp_arm.scenario import ScenarioError
 from rimp_arm.sim import PlantParams, Simulator, steps_per_period
 
 LSB = 2 * np.pi / 4096

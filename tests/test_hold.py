@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import rimp_arm
-from rimp_arm.runner import Episode, SinkBase, load_for_run, run_scenario
+from rimp_arm.engine.runner import Episode, SinkBase, load_for_run, run_scenario
 from rimp_arm.sim import Simulator, combined_inertial
 
 #: stated tolerances: the largest joint-angle difference between the holds along a whole

@@ -51,10 +51,10 @@ LAYERS: list[tuple[str, set[str]]] = [
     ("model", {"model", "reference", "dynamics"}),
     ("simulator", {"sim"}),
     ("plants", {"plants"}),
-    ("config", {"scenario", "options"}),
-    ("engine", {"runner", "env", "_gym", "cluster"}),
+    ("config", {"config"}),
+    ("engine", {"engine", "env"}),
     ("logs", {"logs"}),
-    ("studies", {"sizing", "reproduce3", "boundary", "sweep", "reproduce"}),
+    ("studies", {"studies"}),
     ("commands", {"cli", "__main__", ""}),  # "": the package facade rimp_arm/__init__.py
 ]
 

@@ -18,9 +18,9 @@ import pytest
 from mcap.reader import make_reader
 
 from rimp_arm import cli
+from rimp_arm.engine.runner import SinkBase, load_for_run, run_scenario
 from rimp_arm.logs import McapSink, PlotSink, RerunSink, protopack, recover
 from rimp_arm.logs.geometry import frames, shapes
-from rimp_arm.runner import SinkBase, load_for_run, run_scenario
 from rimp_arm.sim import RECORD
 
 DURATION = 1.5  # s simulated

@@ -98,11 +98,11 @@ def _section_rows(header_start: str, variant: str = "rimp1000") -> list[list[str
 @pytest.mark.parametrize("variant", ["rimp1000", "rimp1000_rated60"])
 def test_load_pressure_table_matches_the_model(variant):
     """The Sizing table (p_L/p_s at home and in the worst pose of the bundled paths, for 0,
-    50 and 100% of the rated payload) is what rimp_arm.sizing computes; the variant's rated
+    50 and 100% of the rated payload) is what rimp_arm.studies.sizing computes; the variant's rated
     payload loads shoulder and elbow to 40-65% of supply in the worst pose, the stiff arm's
     to under 10% (the trade-off of its Sizing section)."""
     from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD
-    from rimp_arm.sizing import static_load, worst_static_pose
+    from rimp_arm.studies.sizing import static_load, worst_static_pose
 
     rows = _section_rows("| payload | shoulder p_L/p_s at `home`", variant)
     assert len(rows) == 3
@@ -132,7 +132,7 @@ def test_hydraulic_modes_table_matches_the_model(variant):
     >= 0.05 at 0, 50 and 100% of the rated payload; on the variant the lowest mode is below
     the 10 Hz Nyquist frequency of 50 ms sampling (the negative control of that claim)."""
     from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD
-    from rimp_arm.sizing import hydraulic_modes
+    from rimp_arm.studies.sizing import hydraulic_modes
 
     rows = _section_rows("| payload | mode (joint moving most)", variant)
     assert len(rows) == 9

@@ -89,7 +89,7 @@ def test_identify_finds_flow_source_joints():
     """Model (3) fitted along the painting path: g psi' dominates J psi'' and the fitted
     time constants are below half the 50 ms sampling interval (the paper found 1-2 ms on
     RIMP-1000; this plant, sized for its rated payload, is slower: model README)."""
-    from rimp_arm.reproduce import identify
+    from rimp_arm.studies.reproduce import identify
 
     s = identify(duration=6.0).summary()
     for name, j in s["joints"].items():
@@ -144,7 +144,7 @@ def test_reproduce_quick_writes_report(tmp_path):
 @pytest.mark.slow
 def test_reproduce_section_4_alone_has_no_section_3(tmp_path):
     """section="4" runs and reports the hydraulic arm's claims only."""
-    from rimp_arm.reproduce import reproduce
+    from rimp_arm.studies.reproduce import reproduce
 
     four = reproduce(tmp_path / "four", quick=True, echo=lambda *_: None, section="4")
     assert "section3" not in four
@@ -155,7 +155,7 @@ def test_reproduce_section_4_alone_has_no_section_3(tmp_path):
 def test_reproduce_on_dask_gives_the_same_report(tmp_path):
     """The reproduction through the sweeps' Dask LocalCluster (2 worker processes) gives
     the report and every metric (but wall-clock figures) of the in-process one."""
-    from rimp_arm.reproduce import reproduce
+    from rimp_arm.studies.reproduce import reproduce
 
     wall = ("wall_time_s", "real_time_factor", "sim_seconds_per_wall_second")
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import rimp_arm
+from rimp_arm.config.scenario import SCHEMA, ScenarioError
 from rimp_arm.controllers import REGISTRY
+from rimp_arm.engine.runner import EventSchedule, load_for_run
 from rimp_arm.plants import get_plant
 from rimp_arm.reference import REFERENCE_TYPES
-from rimp_arm.runner import EventSchedule, load_for_run
-from rimp_arm.scenario import SCHEMA, ScenarioError
 from rimp_arm.sim import Simulator
 
 LSB = 2 * np.pi / 4096
@@ -126,7 +126,7 @@ def test_registries_are_what_validation_reads():
 
 
 def test_seed_drives_identification():
-    from rimp_arm.reproduce import identify
+    from rimp_arm.studies.reproduce import identify
 
     a = identify(duration=2.0).summary()  # the scenario's seed, 0
     b = identify(duration=2.0, seed=0).summary()
@@ -138,7 +138,7 @@ def test_seed_drives_identification():
 def test_failing_output_keeps_the_result():
     """A sink that fails to close: with keep_partial (the CLI) the metrics come back with the
     failure in `problems`; without it the failure is raised (after every sink closed)."""
-    from rimp_arm.runner import SinkBase, run_scenario
+    from rimp_arm.engine.runner import SinkBase, run_scenario
 
     class Broken(SinkBase):
         def close(self):
@@ -168,8 +168,8 @@ def test_supply_pressure_setters_refuse_bad_values():
 def test_grid_signal_equals_the_whole_grid():
     """The reference computed a window at a time gives the values of the whole grid, bit
     for bit, for the reads the loop makes (ahead by a few intervals, behind by a block)."""
+    from rimp_arm.engine.runner import GridSignal, build_reference
     from rimp_arm.reference import ArmGeometry
-    from rimp_arm.runner import GridSignal, build_reference
 
     scn = load_for_run("arc_welding_circle", {}, None)
     ref = build_reference(scn, ArmGeometry.from_model(rimp_arm.load_model()))
@@ -185,7 +185,7 @@ def test_grid_signal_equals_the_whole_grid():
 def test_big_batches_roll_out_in_bounded_chunks():
     """An interval of a large batch is stepped in several rollout calls (Ctrl-C is seen
     between them) with the same results as in one."""
-    from rimp_arm.runner import Episode
+    from rimp_arm.engine.runner import Episode
 
     scn = load_for_run("painting_line", {"scenario.duration": 0.3, "scenario.nsim": 2}, None)
     results = []

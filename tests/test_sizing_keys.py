@@ -9,8 +9,8 @@ import math
 
 import pytest
 
+from rimp_arm.config.scenario import ScenarioError
 from rimp_arm.model import Sizing, load_model, valve_params
-from rimp_arm.scenario import ScenarioError
 
 BASE = {p.actuator: p for p in valve_params(load_model("rimp1000"))}
 
@@ -80,7 +80,7 @@ def test_actuator_scale_keeps_speed_and_stiffens():
     [("area_scale", -1.0), ("actuator_scale", 0.0), ("overlap", 0.5), ("bulk_modulus", "x")],
 )
 def test_bad_sizing_value_names_file_key_and_range(key, value):
-    from rimp_arm.runner import load_for_run
+    from rimp_arm.engine.runner import load_for_run
 
     with pytest.raises(ScenarioError) as e:
         load_for_run("painting_line", {f"plant.{key}": value}, None)
@@ -89,7 +89,7 @@ def test_bad_sizing_value_names_file_key_and_range(key, value):
 
 
 def test_electric_arm_refuses_sizing():
-    from rimp_arm.runner import load_for_run
+    from rimp_arm.engine.runner import load_for_run
 
     with pytest.raises(ScenarioError, match="actuator_scale"):
         load_for_run("electric_painting_line", {"plant.actuator_scale": 2.0}, None)

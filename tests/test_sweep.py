@@ -20,10 +20,10 @@ import pandas as pd
 import pytest
 
 import rimp_arm
+import rimp_arm.studies.sweep as sweep_mod  # `rimp_arm.sweep` is the function
 from rimp_arm import cli
-from rimp_arm.scenario import ScenarioError
+from rimp_arm.config.scenario import ScenarioError
 
-sweep_mod = sys.modules["rimp_arm.sweep"]  # `rimp_arm.sweep` is the function
 WALL = list(sweep_mod.WALL_COLUMNS)
 # pressure_drop cut to 1 s with its supply step at 0.5 s: the sweeps stay fast
 SHORT = {"scenario.duration": 1.0, "events.0.t": 0.5}
@@ -398,7 +398,7 @@ def test_value_lists_and_the_exported_function():
     assert sweep_mod.parse_grid(["controller.kp=[1,2,3],0.5"]) == {
         "controller.kp": [[1, 2, 3], 0.5]
     }
-    import rimp_arm.sweep  # noqa: F401
+    import rimp_arm.studies.sweep  # noqa: F401
 
     cli.build_parser()
     assert callable(rimp_arm.sweep) and rimp_arm.sweep is sweep_mod.sweep

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 import rimp_arm
+import rimp_arm.config.scenario
 import rimp_arm.controllers
 import rimp_arm.model
-import rimp_arm.scenario
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -30,7 +30,7 @@ def test_packages_come_from_the_working_tree():
     assert Path(rimp_arm.__file__).resolve().parent == REPO / "rimp_arm"
     assert Path(rimp_arm.controllers.__file__).resolve().parent == REPO / "controllers"
     assert rimp_arm.model.MODELS_DIR.resolve() == REPO / "models"
-    assert rimp_arm.scenario.SCENARIOS_DIR.resolve() == REPO / "scenarios"
+    assert rimp_arm.config.scenario.SCENARIOS_DIR.resolve() == REPO / "scenarios"
 
 
 def test_plugin_is_built_from_the_working_tree_source():

@@ -1,4 +1,4 @@
-"""Log sinks for `rimp_arm.runner.run_scenario`: MCAP for Foxglove, Rerun recordings, and
+"""Log sinks for `rimp_arm.engine.runner.run_scenario`: MCAP for Foxglove, Rerun recordings, and
 a matplotlib summary figure. The engine never imports this package; pass sinks in:
 
     from rimp_arm.logs import McapSink, RerunSink, PlotSink

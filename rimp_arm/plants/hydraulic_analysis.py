@@ -1,7 +1,7 @@
 """Linear figures of the hydraulic arm at a pose, from its compiled model alone: static
 load pressures, the oil-column stiffness and modes, and the valves' velocity gains (step
 responses). Plant knowledge: the hydraulic plant measures its nominal gains with them;
-`rimp_arm.sizing` evaluates them along the bundled paths.
+`rimp_arm.studies.sizing` evaluates them along the bundled paths.
 
 Load pressure of a cylinder (Merritt's p_L for an asymmetric actuator referred to the cap
 side): p_L = (p_A A_A - p_B A_B) / A_A = F / A_A, F the actuator force that holds the arm

@@ -9,8 +9,8 @@ import signal
 import tempfile
 from pathlib import Path
 
+from rimp_arm.config.scenario import parse_value
 from rimp_arm.errors import ScenarioError
-from rimp_arm.scenario import parse_value
 
 
 def parse_sets(items: list[str]) -> dict:

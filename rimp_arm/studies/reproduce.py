@@ -14,11 +14,11 @@ from typing import Any
 import numpy as np
 
 from rimp_arm.controllers import Controller
+from rimp_arm.engine.runner import RunResult, SinkBase, load_for_run, run_scenario
 from rimp_arm.identify import PathIdentification, identify_path
 from rimp_arm.model import HYDRAULIC_SCENES, JOINTS, physics_timestep
 from rimp_arm.plants import get_plant
-from rimp_arm.reproduce3 import claim_lines
-from rimp_arm.runner import RunResult, SinkBase, load_for_run, run_scenario
+from rimp_arm.studies.reproduce3 import claim_lines
 
 #: (label, controller, parameters): the laws compared, both sign forms of (23) and (26)
 LAWS: list[tuple[str, str, dict[str, Any]]] = [
@@ -322,7 +322,7 @@ def _payload_tables(arm: str, runs: Mapping[str, Mapping[str, RunResult]]) -> li
     """One arm's payload experiment: the plant's velocity gain empty vs rated (steps of
     +-0.3 at `home`), and per law the errors before -> after the drop and the pick-up."""
     from rimp_arm.model import RATED_PAYLOAD, load_model
-    from rimp_arm.sizing import velocity_gains
+    from rimp_arm.studies.sizing import velocity_gains
 
     rated_kg = RATED_PAYLOAD[arm]
     empty = velocity_gains(load_model(arm, payload_mass=1e-6), currents=(0.3, -0.3))
@@ -415,7 +415,7 @@ def _run_jobs(jobs: Mapping[Any, tuple], workers: int | None) -> dict[Any, Any]:
     Each job is deterministic, so the results do not depend on where it ran."""
     if workers == 0:
         return {key: fn(*args) for key, (fn, *args) in jobs.items()}
-    from rimp_arm.cluster import close, connect
+    from rimp_arm.studies.cluster import close, connect
 
     client, cluster = connect(None, workers)
     try:
@@ -426,10 +426,10 @@ def _run_jobs(jobs: Mapping[Any, tuple], workers: int | None) -> dict[Any, Any]:
 
 
 def _map_section(out: Path, quick: bool, workers: int | None) -> tuple[list[str], dict]:
-    """The boundary map's report lines and its cells and verdicts (rimp_arm.boundary); its
+    """The boundary map's report lines and its cells and verdicts (rimp_arm.studies.boundary); its
     sweep table goes to out/boundary/results.parquet. The map always runs on a Dask cluster
     (the sweep's), of `workers` processes or one per core."""
-    from rimp_arm.boundary import map_plot, report_lines, run_map
+    from rimp_arm.studies.boundary import map_plot, report_lines, run_map
 
     bm = run_map(quick, workers=workers or None, out=out / "boundary")
     blob = {"cells": bm.cells, "verdicts": bm.verdicts, "duration_s": bm.duration_s}
@@ -443,12 +443,12 @@ def reproduce(
     parallel on the sweeps' Dask LocalCluster with `workers` processes (None: one per core);
     write report.md, metrics.json and PNGs into out. The report is the same either way.
     section: "4" (the hydraulic arm's sampled-data laws), "map" (where they hold,
-    `rimp_arm.boundary`, on the sweep's cluster), "3" (the model-reference laws on
-    the electric arm, `rimp_arm.reproduce3`, in this process) or "all"."""
+    `rimp_arm.studies.boundary`, on the sweep's cluster), "3" (the model-reference laws on
+    the electric arm, `rimp_arm.studies.reproduce3`, in this process) or "all"."""
     out.mkdir(parents=True, exist_ok=True)
     s3 = None
     if section in ("3", "all"):
-        from rimp_arm.reproduce3 import plots3, section3
+        from rimp_arm.studies.reproduce3 import plots3, section3
 
         s3 = section3(quick, echo)
         s3_plots = plots3(out, s3)
@@ -502,7 +502,7 @@ def reproduce(
     ident = done["identify"]
     plots = _plots(out, runs, events)
     from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD_KG, load_model
-    from rimp_arm.sizing import hydraulic_modes
+    from rimp_arm.studies.sizing import hydraulic_modes
 
     half = RATED_PAYLOAD_KG / 2
     modes = {
@@ -649,14 +649,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_identify(args: argparse.Namespace) -> int:
     import math
 
-    from rimp_arm.scenario import ScenarioError
+    from rimp_arm.config.scenario import ScenarioError
 
     if not (math.isfinite(args.excitation) and 0.0 < args.excitation <= 1.0):
         raise ScenarioError(
             f"--excitation {args.excitation}: must be a valve current in (0, 1] "
             "(the fit needs excitation: 0.05-0.2 is typical)"
         )
-    from rimp_arm.options import parse_sets
+    from rimp_arm.config.options import parse_sets
 
     overrides = parse_sets(args.set)
     scn = load_for_run(args.scenario, overrides, "fixed_p")
@@ -674,7 +674,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
             "there are at least two windows)"
         )
     if args.json:
-        from rimp_arm.options import check_outputs
+        from rimp_arm.config.options import check_outputs
 
         check_outputs([("--json", args.json)])
     res = identify(

@@ -21,9 +21,10 @@ from rimp_arm.model import DEFAULT_VARIANT, Sizing, physics_timestep
 from rimp_arm.plants import PLANT_ALIASES, PLANTS
 from rimp_arm.reference import REFERENCE_TYPES
 
-SCENARIOS_DIR = Path(__file__).resolve().parent / "scenarios"
+_PACKAGE = Path(__file__).resolve().parent.parent  # rimp_arm/
+SCENARIOS_DIR = _PACKAGE / "scenarios"
 if not SCENARIOS_DIR.is_dir():  # source tree (editable install)
-    SCENARIOS_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+    SCENARIOS_DIR = _PACKAGE.parent / "scenarios"
 
 
 #: an override value that removes the key

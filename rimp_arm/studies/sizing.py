@@ -42,9 +42,9 @@ SIZING_SCENARIOS = (
 def path_samples(scenario: str, dt: float = 0.01) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """r(t), dr/dt, d2r/dt2 of a bundled scenario's reference every dt seconds, (n, 3) each
     (rad, rad/s, rad/s^2; derivatives by central differences of the reference)."""
+    from rimp_arm.config.scenario import load
+    from rimp_arm.engine.runner import build_reference
     from rimp_arm.reference import ArmGeometry
-    from rimp_arm.runner import build_reference
-    from rimp_arm.scenario import load
 
     scn = load(scenario)
     ref = build_reference(scn, ArmGeometry.from_model(load_model()))
@@ -108,7 +108,7 @@ def modes_on_paths(
 ) -> tuple[float, tuple[float, ...], float]:
     """(lowest mode (Hz), the pose (rad) where it is lowest, highest mode (Hz)): the
     analytic oil-column modes over the poses of the paths (every dt s). The highest decides
-    whether the physics step resolves the plant (`rimp_arm.boundary`)."""
+    whether the physics step resolves the plant (`rimp_arm.studies.boundary`)."""
     import scipy.linalg
 
     d = mujoco.MjData(model)

@@ -15,10 +15,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 import rimp_arm.reference as refmod
-from rimp_arm.controllers import REGISTRY, Controller
-from rimp_arm.model import JOINTS
-from rimp_arm.plants import Plant, get_plant
-from rimp_arm.scenario import (
+from rimp_arm.config.scenario import (
     DELETE,
     MIN_SAMPLES,
     Scenario,
@@ -27,6 +24,9 @@ from rimp_arm.scenario import (
     read_text,
     resolve,
 )
+from rimp_arm.controllers import REGISTRY, Controller
+from rimp_arm.model import JOINTS
+from rimp_arm.plants import Plant, get_plant
 from rimp_arm.sim import Simulator, steps_per_period
 
 

@@ -23,8 +23,8 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from rimp_arm.runner import Episode, flatten_overrides, load_for_run
-from rimp_arm.scenario import Scenario
+from rimp_arm.config.scenario import Scenario
+from rimp_arm.engine.runner import Episode, flatten_overrides, load_for_run
 
 #: reward(err_lsb (3,), observation) -> float: err_lsb = r(t_k) - encoder, in counts
 RewardFn = Callable[[np.ndarray, Mapping[str, np.ndarray]], float]
@@ -249,6 +249,6 @@ def GymEnv(scenario: str, **kwargs: Any):  # noqa: N802 (a class factory, named 
     at the scenario's duration; info["metrics"] at the end. Observations are dicts of
     float64 arrays (`time` of shape (1,)). The plant is deterministic: the seed changes
     nothing."""
-    from rimp_arm._gym import make_gym_env
+    from rimp_arm.env._gym import make_gym_env
 
     return make_gym_env(Environment(scenario, **kwargs))

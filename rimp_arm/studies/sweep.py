@@ -36,7 +36,7 @@ from rimp_arm.model import JOINTS
 if TYPE_CHECKING:
     import pandas as pd
 
-    from rimp_arm.scenario import Scenario
+    from rimp_arm.config.scenario import Scenario
 
 #: simulations per Batch: per core, compile included, a 20 s run gives 1.9x the throughput
 #: of single runs at 8, 2.1x at 32 and 2.3x at 64 and 128 (benchmarks/bench_sweep.py); 64 is
@@ -58,15 +58,14 @@ _PART_VERSION = 1  # bump when the row layout changes: part files of older layou
 
 
 def _error(msg: str) -> Exception:
-    # rimp_arm.scenario (and scipy through it) only when needed: `import rimp_arm` stays cheap
-    from rimp_arm.scenario import ScenarioError
+    from rimp_arm.errors import ScenarioError
 
     return ScenarioError(msg)
 
 
 def parse_value(text: str) -> Any:
     """A value as for --set (TOML, else a string)."""
-    from rimp_arm.scenario import parse_value as _parse
+    from rimp_arm.config.scenario import parse_value as _parse
 
     return _parse(text)
 
@@ -264,9 +263,9 @@ def plan(
     import mujoco
 
     from rimp_arm._version import __version__
+    from rimp_arm.config.scenario import ScenarioError
     from rimp_arm.controllers import REGISTRY
-    from rimp_arm.runner import load_batch, load_for_run, per_sim_keys
-    from rimp_arm.scenario import ScenarioError
+    from rimp_arm.engine.runner import load_batch, load_for_run, per_sim_keys
 
     if chunk_size < 1:
         raise _error(f"--chunk-size {chunk_size}: must be an integer >= 1")
@@ -371,7 +370,7 @@ def run_chunk(scenarios: Sequence[Scenario], nthread: int = 1) -> list[dict[str,
     import mujoco
 
     from rimp_arm._version import __version__
-    from rimp_arm.runner import run_scenario
+    from rimp_arm.engine.runner import run_scenario
 
     res = run_scenario(list(scenarios), nthread=nthread)
     versions = {"rimp_arm_version": __version__, "mujoco_version": mujoco.__version__}
@@ -476,8 +475,8 @@ def sweep(
     KeyboardInterrupt: the workers stop, finished chunks are in DIR/results.parquet, then it
     is raised; `resume=True` reruns only the chunks without a part file."""
     import rimp_arm.model  # noqa: F401  (builds the plugin once here, before workers import it)
-    from rimp_arm.cluster import close as close_cluster
-    from rimp_arm.cluster import connect as connect_cluster
+    from rimp_arm.studies.cluster import close as close_cluster
+    from rimp_arm.studies.cluster import connect as connect_cluster
 
     if isinstance(controllers, str):
         controllers = [controllers]
@@ -489,8 +488,8 @@ def sweep(
     for key, values in (grid or {}).items():
         if isinstance(values, str | bytes) or not len(values):
             raise _error(f"grid {key}: must be a non-empty list of values")
+    from rimp_arm.config.scenario import model_name
     from rimp_arm.model import physics_timestep
-    from rimp_arm.scenario import model_name
 
     # drawn times go onto the physics grid of the scenario's model
     step = physics_timestep(model_name(scenario, overrides))
@@ -824,7 +823,7 @@ def add_parsers(sub) -> None:
 
 
 def cmd_sweep(args) -> int:
-    from rimp_arm.options import Interrupted, parse_sets
+    from rimp_arm.config.options import Interrupted, parse_sets
 
     random = parse_random(args.random)
     if random and args.samples is None:

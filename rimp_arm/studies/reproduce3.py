@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from rimp_arm.engine.runner import RunResult, load_for_run, run_scenario
 from rimp_arm.model import JOINTS, physics_timestep
-from rimp_arm.runner import RunResult, load_for_run, run_scenario
 
 #: the laws of sections 2-3 and the baselines, (label, controller, parameters)
 LAWS3: list[tuple[str, str, dict[str, Any]]] = [
@@ -58,7 +58,7 @@ def _run(
     scenario file's [controller] values (a `gamma` of (23) is not one of (21))."""
     over: dict[str, Any] = {}
     if period is not None:
-        from rimp_arm.scenario import DELETE
+        from rimp_arm.config.scenario import DELETE
 
         file_keys = load_for_run(scenario, {}, None).data["controller"]
         over = {f"controller.{k}": DELETE for k in file_keys if k not in ("name", "period")}

@@ -7,7 +7,7 @@ one bit"), plotted against the arm's lowest oil-column mode and the sampling per
 The re-sizing is `[plant].actuator_scale` (piston areas and valve flow together, so the
 arm keeps its speed and only its stiffness changes: with the hose volume fixed the
 oil-column stiffness grows with the square of the area, the mode about with the area).
-The runs go through the sweep machinery (`rimp_arm.sweep.sweep`); the lowest mode of each
+The runs go through the sweep machinery (`rimp_arm.studies.sweep.sweep`); the lowest mode of each
 sizing and payload is the analytic one (`sizing.lowest_mode_on_paths`) over the poses of
 the scenario's path.
 
@@ -70,7 +70,7 @@ class BoundaryMap:
 def _modes(scales: Sequence[float], payloads: Sequence[float]) -> dict:
     """(scale, payload) -> (lowest mode Hz, highest mode Hz, physics step s) on the path."""
     from rimp_arm.model import Sizing, load_model
-    from rimp_arm.sizing import modes_on_paths
+    from rimp_arm.studies.sizing import modes_on_paths
 
     out = {}
     for s in scales:
@@ -130,7 +130,7 @@ def run_map(
     """Run the map on the sweep machinery (a Dask LocalCluster of `workers` processes, None:
     one per core). out: the sweep's directory (results.parquet), None for none kept."""
     from rimp_arm.model import RATED_PAYLOAD
-    from rimp_arm.sweep import sweep
+    from rimp_arm.studies.sweep import sweep
 
     scales = QUICK_SCALES if quick else SCALES
     periods = QUICK_PERIODS if quick else PERIODS
@@ -295,8 +295,8 @@ def report_lines(bm: BoundaryMap, plot: str | None = None) -> list[str]:
         f"({', '.join(f'{1e3 * p:g}' for p in periods)} ms) x payload "
         f"({', '.join(_who(kg) for kg in payloads)}), laws "
         f"{', '.join(label for label, _ in LAWS)} at their defaults (gains from each sizing's "
-        "measured velocity gain), on the sweep machinery (`rimp_arm.boundary`). A cell meets "
-        f"the claim when the worst joint has at least {100 * VERY_RARELY:g}% of its sampling "
+        "measured velocity gain), on the sweep machinery (`rimp_arm.studies.boundary`). A cell "
+        f"meets the claim when the worst joint has at least {100 * VERY_RARELY:g}% of its sampling "
         "instants after settle within 1 LSB; a run that diverged or lost tracking counts as "
         "0%. The modes are the analytic ones over the path's poses.",
         "",
