@@ -1,540 +1,53 @@
-"""The runner: wires scenario, simulator, controller, reference and log sinks together."""
+"""The runner: wires scenario, simulator, controller, reference and log sinks together
+(setup, the Episode loop, run_scenario, run). Re-exports the engine's parts
+(results, sinks, bank, loading) for the callers that import them from here."""
 
 from __future__ import annotations
 
 import math
 import os
-import sys
 import time
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
 import rimp_arm.reference as refmod
 from rimp_arm.config.scenario import (
-    DELETE,
-    MIN_SAMPLES,
     Scenario,
     ScenarioError,
-    load,
-    read_text,
-    resolve,
 )
-from rimp_arm.controllers import REGISTRY, Controller
+from rimp_arm.controllers import Controller
+from rimp_arm.engine.bank import (  # noqa: F401
+    ControllerBank,
+    EventSchedule,
+    GridSignal,
+    apply_events,
+    controller_bank,
+    make_controller,
+)
+from rimp_arm.engine.loading import (  # noqa: F401
+    build_reference,
+    flatten_overrides,
+    load_batch,
+    load_for_run,
+    per_sim_keys,
+)
+from rimp_arm.engine.results import (  # noqa: F401
+    LOST_TRACKING_REV,
+    MAX_SAMPLES,
+    PER_SIM_IN_METRICS,
+    Metrics,
+    RunContext,
+    RunResult,
+    format_table,
+    quantise,
+)
+from rimp_arm.engine.sinks import Sink, SinkBase, close_sinks  # noqa: F401
 from rimp_arm.model import JOINTS
-from rimp_arm.plants import Plant, get_plant
+from rimp_arm.plants import get_plant
 from rimp_arm.sim import Simulator, steps_per_period
-
-
-@runtime_checkable
-class Sink(Protocol):
-    """Receives the run as it happens (loggers implement this; the engine never imports
-    them). Arrays passed in are reused by the engine: copy what you keep.
-
-    A sink may also have a `fields` attribute: mjData fields it needs in `records` beyond
-    the engine's (sim.RECORD: qpos and site_xpos), e.g. ("qvel", "act", "xpos",
-    "xquat"); runs without such a sink record nothing extra. close() is called once
-    whatever happens after start() (an exception, KeyboardInterrupt, divergence)."""
-
-    def start(self, run: RunContext) -> None: ...
-
-    def physics(
-        self, step0: int, records: Mapping[str, np.ndarray], control: np.ndarray
-    ) -> None: ...
-
-    def sample(
-        self,
-        k: int,
-        t: float,
-        ref: np.ndarray,
-        psi: np.ndarray,
-        internals: Mapping[str, np.ndarray],
-        profile: np.ndarray,
-    ) -> None: ...
-
-    def event(self, step: int, event: Mapping[str, Any]) -> None: ...
-
-    def close(self) -> None: ...
-
-
-class SinkBase:
-    """A Sink that ignores everything: subclass it and override only the callbacks you
-    need (a probe that watches physics records, a recorder of controls, ...)."""
-
-    def start(self, run: RunContext) -> None:
-        pass
-
-    def physics(self, step0: int, records: Mapping[str, np.ndarray], control: np.ndarray) -> None:
-        pass
-
-    def sample(
-        self,
-        k: int,
-        t: float,
-        ref: np.ndarray,
-        psi: np.ndarray,
-        internals: Mapping[str, np.ndarray],
-        profile: np.ndarray,
-    ) -> None:
-        pass
-
-    def event(self, step: int, event: Mapping[str, Any]) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-@dataclass
-class RunContext:
-    """What sinks see at start: the scenario (of simulation 0; `scenarios` has one per
-    simulation), the plant, model, simulator, controller, reference and encoder LSB (rad;
-    `lsb_per_sim` per simulation)."""
-
-    scenario: Scenario
-    model: Any
-    sim: Simulator
-    controller: Controller
-    reference: refmod.Reference
-    lsb: float
-    nstep_interval: int
-    plant: Plant = None  # type: ignore[assignment]
-    scenarios: list[Scenario] = field(default_factory=list)
-    lsb_per_sim: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: psi per joint angle (3,): the gear ratio where the encoder is on a motor shaft
-    psi_scale: np.ndarray = field(default_factory=lambda: np.ones(3))
-
-
-@dataclass
-class RunResult:
-    """Metrics and the arrays at sampling instants (for notebooks).
-
-    t: (K,) sampling instants t_k (s), k = 1..K; ref, psi: (nsim, K, 3) reference and
-    encoder reading (rad of psi: the joint angle, or the motor-shaft angle where the plant's
-    encoders are on the motors, `Plant.psi_scale`); err_lsb: (nsim, K, 3); internals:
-    name -> (nsim, K, 3), the controller state used over the interval ending at t_k.
-    metrics pools all simulations (metrics["pooled"] says so when nsim > 1); per_sim[i]
-    are simulation i's own metrics, equal to a single run of that simulation's scenario.
-    """
-
-    metrics: dict[str, Any]
-    t: np.ndarray
-    ref: np.ndarray
-    psi: np.ndarray
-    err_lsb: np.ndarray
-    internals: dict[str, np.ndarray] = field(default_factory=dict)
-    #: computes simulation i's metrics (lazily: a big batch pays only when asked)
-    per_sim_fn: Callable[[int], dict[str, Any]] | None = field(default=None, repr=False)
-    _per_sim: list[dict[str, Any]] | None = field(default=None, repr=False)
-
-    @property
-    def per_sim(self) -> list[dict[str, Any]]:
-        """Each simulation's metrics, as a single run of its scenario gives them."""
-        if self._per_sim is None:
-            n = self.psi.shape[0]
-            fn = self.per_sim_fn
-            self._per_sim = [self.metrics] if n == 1 and fn is None else [fn(i) for i in range(n)]
-        return self._per_sim
-
-
-def quantise(q: np.ndarray, lsb: float | np.ndarray) -> np.ndarray:
-    """Encoder reading: the joint angle rounded to the nearest count (rad)."""
-    return np.round(q / lsb) * lsb
-
-
-#: references built in this process, by (reference table, geometry): a Reference does not
-#: change once built, and repeated runs (reproduce, sweeps, benchmarks) reuse it
-_REFERENCES: dict[tuple, refmod.Reference] = {}
-
-
-def build_reference(scn: Scenario, geometry: refmod.ArmGeometry) -> refmod.Reference:
-    r = scn["reference"]
-    key = (
-        repr(sorted(r.items())),
-        *(
-            tuple(np.atleast_1d(getattr(geometry, f)).tolist())
-            for f in geometry.__dataclass_fields__
-        ),
-    )
-    ref = _REFERENCES.get(key)
-    if ref is not None:
-        return ref
-    try:
-        ref = refmod.REFERENCE_TYPES[r["type"]].build(r, geometry)
-    except (refmod.UnreachableError, ValueError) as exc:
-        raise ScenarioError(f"{scn.path}: [reference]: {exc}") from None
-    if len(_REFERENCES) >= 64:
-        _REFERENCES.clear()
-    _REFERENCES[key] = ref
-    return ref
-
-
-def make_controller(
-    scn: Scenario, lsb: float, nominal: Mapping[str, Any] | None = None
-) -> Controller:
-    """The scenario's law; defaults that follow the plant (`Param.nominal`) take the selected
-    plant's measured values (`Plant.nominal`, computed here when not given)."""
-    c = scn["controller"]
-    cls = REGISTRY[c["name"]]
-    params = {k: v for k, v in c.items() if k not in ("name", "period")}
-    if nominal is None and any(p.nominal for p in cls.params.values()):
-        nominal = get_plant(scn["scenario"]["model"]).nominal(scn["plant"])
-    return cls(c["period"], len(JOINTS), lsb, nominal=nominal, **params)
-
-
-class ControllerBank(Controller):
-    """The law of every simulation: one controller per group of simulations with the same
-    parameters and encoder resolution (a batch whose simulations share them is one group),
-    stepped on its rows. Decentralised like its members."""
-
-    def __init__(self, groups: list[tuple[np.ndarray, Controller]]) -> None:
-        self.groups = groups
-        first = groups[0][1]
-        self.name, self.period, self.preview = first.name, first.period, first.preview
-        self.njoint, self.lsb, self.values = first.njoint, first.lsb, first.values
-        self.state_units = first.state_units
-        # a group whose law reads the tachometer makes the bank read it for all
-        self.uses_velocity = any(c.uses_velocity for _, c in groups)
-        self.needs_model = any(c.needs_model for _, c in groups)
-        self.nsim = 0
-
-    def observe(self, velocity: np.ndarray) -> None:
-        for idx, c in self.groups:
-            if c.uses_velocity:
-                c.observe(velocity if len(self.groups) == 1 else velocity[idx])
-
-    def attach(self, oracle: Any) -> None:
-        for _, c in self.groups:
-            if c.needs_model:
-                c.attach(oracle)
-
-    def reset(self, nsim: int) -> None:
-        self.nsim = nsim
-        for idx, c in self.groups:
-            c.reset(len(idx))
-
-    def step(self, psi: np.ndarray, ref: np.ndarray, nstep: int) -> np.ndarray:
-        if len(self.groups) == 1:
-            return self.groups[0][1].step(psi, ref, nstep)
-        out = np.empty((psi.shape[0], nstep, psi.shape[1]))
-        for idx, c in self.groups:
-            out[idx] = c.step(psi[idx], ref[idx], nstep)
-        return out
-
-    def state(self) -> dict[str, np.ndarray]:
-        if len(self.groups) == 1:
-            return self.groups[0][1].state()
-        out: dict[str, np.ndarray] = {}
-        for idx, c in self.groups:
-            for name, v in c.state().items():
-                out.setdefault(name, np.full((self.nsim, self.njoint), np.nan))[idx] = v
-        return out
-
-
-class GridSignal:
-    """f(step * h) of a path on the physics grid, computed a window of steps at a time, so
-    that memory does not grow with the run (the loop reads it nearly in order: the
-    reference a few intervals ahead, the metrics up to a block behind). Indexing takes a
-    step, an array of steps or a slice; values equal those of f on the whole grid."""
-
-    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], h: float, nstep: int) -> None:
-        self.fn, self.h, self.nstep = fn, h, nstep
-        self.lo, self.values = 0, fn(np.arange(0, min(nstep, 1) + 1) * h)
-        self.window = 20_000  # steps (20 s): 0.5 MB per 3-vector signal
-        self.back = 2_000  # kept behind the first step asked for
-
-    def _ensure(self, first: int, last: int) -> None:
-        if self.lo <= first and last < self.lo + len(self.values):
-            return
-        lo = max(0, first - self.back)
-        hi = min(self.nstep, max(last + 1, lo + self.window))
-        self.lo, self.values = lo, self.fn(np.arange(lo, hi) * self.h)
-
-    def at(self, first: int, offsets: np.ndarray) -> np.ndarray:
-        """Values at steps first + offsets (offsets sorted, ascending): `self[first +
-        offsets]` without a search for the window."""
-        lo = first + int(offsets[0])
-        hi = first + int(offsets[-1])
-        if not (self.lo <= lo and hi < self.lo + len(self.values)):
-            self._ensure(lo, hi)
-        return self.values[offsets + (first - self.lo)]
-
-    def __getitem__(self, idx):
-        if isinstance(idx, int):
-            if not self.lo <= idx < self.lo + len(self.values):
-                self._ensure(idx, idx)
-            return self.values[idx - self.lo]
-        if isinstance(idx, slice):
-            self._ensure(idx.start, idx.stop - 1)
-            return self.values[idx.start - self.lo : idx.stop - self.lo]
-        steps = np.asarray(idx)
-        self._ensure(int(steps.min()), int(steps.max()))
-        return self.values[steps - self.lo]
-
-
-class EventSchedule:
-    """Events at their physics steps, each for the simulations whose scenario has it there
-    (per-simulation event times and keys group simulations with the same event)."""
-
-    def __init__(self, scenarios: Sequence[Scenario], timestep: float) -> None:
-        at: dict[int, dict[str, tuple[dict[str, Any], list[int]]]] = {}
-        for i, scn in enumerate(scenarios):
-            for ev in scn["events"]:
-                key = repr(sorted(ev.items()))
-                at.setdefault(int(round(ev["t"] / timestep)), {}).setdefault(key, (ev, []))[
-                    1
-                ].append(i)
-        self.at = {s: [(ev, np.array(ids)) for ev, ids in g.values()] for s, g in at.items()}
-        self.steps = sorted(self.at)
-
-    def pieces(self, step0: int, nk: int) -> list[tuple[int, int]]:
-        """[a, b) offsets of the interval starting at step0, cut at events inside it."""
-        cuts = [s - step0 for s in self.steps if step0 < s < step0 + nk]
-        if not cuts:
-            return [(0, nk)]
-        cuts = [0, *cuts, nk]
-        return list(zip(cuts, cuts[1:], strict=False))
-
-
-#: batches up to this size list each simulation's metrics in the metrics dict (the JSON);
-#: RunResult.per_sim gives them for any size
-PER_SIM_IN_METRICS = 256
-#: samples a run keeps (simulations x sampling instants): about 100 MB per result array
-MAX_SAMPLES = 4e6
-#: tracking is lost (a flagged result, exit status 1) beyond this fraction of a revolution
-#: of the encoder at a sampling instant
-LOST_TRACKING_REV = 1 / 8
-
-
-class Metrics:
-    """Accumulates the run's figures per simulation; `result` gives one simulation's dict
-    (or several pooled) in the layout of `rimp-arm run --metrics`."""
-
-    def __init__(self, ctx: RunContext, total: int, nint: int, r_grid, tool_grid) -> None:
-        nsim = ctx.sim.nsim
-        self.ctx, self.total, self.r_grid, self.tool_grid = ctx, total, r_grid, tool_grid
-        self.lsb = ctx.lsb_per_sim[:, None]
-        self.scale = None if np.all(ctx.psi_scale == 1.0) else ctx.psi_scale
-        self.tool_site = ctx.model.site("tool").id
-        adr = ctx.sim.arm_qpos_adr
-        contiguous = np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr)))
-        # a slice where the joints' qpos are contiguous: a view, not a gather
-        self.qadr = slice(int(adr[0]), int(adr[0]) + len(adr)) if contiguous else adr
-        self.t = np.empty(nint)
-        self.ref = np.empty((nsim, nint, 3))
-        self.psi = np.empty((nsim, nint, 3))
-        self.internals: dict[str, np.ndarray] = {}
-        self.tool_sq = np.zeros(nsim)
-        self.cont_sq = np.zeros((nsim, 3))
-        self.effort_sq = np.zeros((nsim, 3))
-        self.saturated = np.zeros((nsim, 3))
-        self.nphys = 0
-        self.k = 0
-        self.diverged = False
-        # the 1 kHz figures are reduced a block of rows at a time, not per rollout (at a
-        # 1 ms period a rollout is one row); the buffers hold up to `rows` rows
-        rows = max(1, min(total, 1000))
-        self._buf_q = np.empty((nsim, rows, 3))
-        self._buf_tool = np.empty((nsim, rows, 3))
-        self._buf_u = np.empty((nsim, rows, 3))
-        self._fill, self._first = 0, 1
-        # MuJoCo warnings are checked every simulated second and at the end (the batch stops
-        # a simulation whose warnings rise, so nothing runs on; NaN: at every sample)
-        self._warn_every = max(1, int(round(1.0 / ctx.controller.period)))
-
-    def physics(self, step0: int, rec: Mapping[str, np.ndarray], u: np.ndarray) -> None:
-        n, off = u.shape[1], 0
-        while off < n:
-            if self._fill == 0:
-                self._first = step0 + off + 1  # records are the states after each step
-            take = min(n - off, self._buf_q.shape[1] - self._fill)
-            dst, src = slice(self._fill, self._fill + take), slice(off, off + take)
-            q = rec["qpos"][:, src][:, :, self.qadr]
-            self._buf_q[:, dst] = q if self.scale is None else q * self.scale
-            self._buf_tool[:, dst] = rec["site_xpos"][:, src, self.tool_site]
-            self._buf_u[:, dst] = u[:, src]
-            self._fill += take
-            off += take
-            if self._fill == self._buf_q.shape[1]:
-                self._reduce()
-
-    def _reduce(self) -> None:
-        n = self._fill
-        if n == 0:
-            return
-        rows = slice(self._first, self._first + n)
-        tool, q, u = self._buf_tool[:, :n], self._buf_q[:, :n], self._buf_u[:, :n]
-        self.tool_sq += ((tool - self.tool_grid[rows]) ** 2).sum(axis=(1, 2))
-        self.cont_sq += (((self.r_grid[rows] - q) / self.lsb[:, None]) ** 2).sum(axis=1)
-        self.effort_sq += (u**2).sum(axis=1)
-        self.saturated += (np.abs(u) >= 1.0).sum(axis=1)
-        self.nphys += n
-        self._fill = 0
-
-    def sample(self, k: int, step: int, psi: np.ndarray, state: Mapping[str, np.ndarray]):
-        """The sample at the end of interval k (t_{k+1}); False once a simulation diverged."""
-        self.t[k] = step * self.ctx.sim.timestep
-        self.ref[:, k] = self.r_grid[step]
-        self.psi[:, k] = psi
-        for name, v in state.items():
-            self.internals.setdefault(name, np.empty_like(self.ref))[:, k] = v
-        self.k = k + 1
-        if not np.isfinite(psi).all() or (
-            k % self._warn_every == 0 and self.ctx.sim.warnings().any()
-        ):
-            self.diverged = True
-        return not self.diverged
-
-    def result(self, wall: float) -> RunResult:
-        self._reduce()
-        if self.ctx.sim.warnings().any():
-            self.diverged = True
-        k = self.k
-        t, ref, psi = self.t[:k], self.ref[:, :k], self.psi[:, :k]
-        err = (ref - psi) / self.lsb[:, :, None]
-        if not np.isfinite(err).all() or not np.isfinite(self.cont_sq).all():
-            self.diverged = True
-        internals = {name: v[:, :k] for name, v in self.internals.items()}
-        nsim = ref.shape[0]
-        pooled = self.metrics(np.arange(nsim), err, t, wall)
-
-        def one(i: int) -> dict[str, Any]:
-            return self.metrics(np.array([i]), err, t, wall)
-
-        res = RunResult(pooled, t, ref, psi, err, internals, one if nsim > 1 else None)
-        if nsim == 1:
-            res._per_sim = [pooled]
-        else:
-            pooled["pooled"] = f"all {nsim} simulations pooled"
-            if nsim <= PER_SIM_IN_METRICS:  # the JSON lists them; bigger batches: from Python
-                pooled["pooled"] += "; per-simulation figures: per_sim"
-                pooled["per_sim"] = res.per_sim
-        return res
-
-    def metrics(self, sel: np.ndarray, err: np.ndarray, t: np.ndarray, wall: float) -> dict:
-        ctx, scn = self.ctx, self.ctx.scenarios[int(sel[0])]
-        h, nsim = ctx.sim.timestep, ctx.sim.nsim
-        err = err[sel]
-        sim_time = self.nphys * h
-        nrow = max(self.nphys * len(sel), 1)
-        settle = scn["metrics"]["settle"]
-        after = t > settle
-        if after.sum() < MIN_SAMPLES:  # too few samples for a fraction to mean anything
-            after = np.zeros_like(after)
-        m: dict[str, Any] = {
-            "scenario": scn.name,
-            "scenario_file": scn.path,
-            "controller": ctx.controller.name,
-            "period_s": ctx.controller.period,
-            "nsim": len(sel),
-            "encoder_bits": scn["plant"]["encoder_bits"],
-            "lsb_rad": float(ctx.lsb_per_sim[sel[0]]),
-            "sim_time_s": sim_time,
-            "wall_time_s": wall,
-            # per simulation: the batch shares the wall clock
-            "real_time_factor": sim_time / wall if wall > 0 else float("inf"),
-            # all simulations of the batch together
-            "sim_seconds_per_wall_second": sim_time * nsim / wall if wall > 0 else float("inf"),
-            "diverged": bool(self.diverged),
-            "lost_tracking": False,
-            "problems": [],
-            "mujoco_warnings": int(ctx.sim.warnings()[sel].sum()),
-            "tool_path_rms_mm": float(1e3 * np.sqrt(self.tool_sq[sel].sum() / nrow)),
-            "settle_s": settle,
-            "window_s": scn["metrics"]["window"],
-            "joints": {},
-            "events": [],
-        }
-        for j, name in enumerate(JOINTS):
-            e = err[:, :, j]
-            ea = np.abs(e)
-            m["joints"][name] = {
-                "rms_error_lsb": float(np.sqrt((e**2).mean())) if e.size else float("nan"),
-                "max_abs_error_lsb": float(ea.max()) if e.size else float("nan"),
-                "within_1lsb": float((ea <= 1.0).mean()) if e.size else float("nan"),
-                "rms_error_rad": float(np.sqrt((e**2).mean()) * m["lsb_rad"])
-                if e.size
-                else float("nan"),
-                "within_1lsb_after_settle": float((ea[:, after] <= 1.0).mean())
-                if after.any()
-                else float("nan"),
-                "max_abs_error_lsb_after_settle": float(ea[:, after].max())
-                if after.any()
-                else float("nan"),
-                "rms_error_continuous_lsb": float(np.sqrt(self.cont_sq[sel, j].sum() / nrow)),
-                "rms_current": float(np.sqrt(self.effort_sq[sel, j].sum() / nrow)),
-                "saturation_fraction": float(self.saturated[sel, j].sum() / nrow),
-            }
-        # 1/8 of a revolution of the joint: of the encoder, times the gear ratio if on a motor
-        bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"] * ctx.psi_scale
-        worst = np.abs(err).max(axis=(0, 1)) if err.size and np.isfinite(err).all() else None
-        if worst is not None and np.any(worst > bound):
-            j = int(np.argmax(worst / bound))
-            m["lost_tracking"] = True
-            m["problems"].append(
-                f"tracking lost: an error of {worst[j]:.0f} encoder counts at a sampling instant "
-                f"({JOINTS[j]}; bound: 1/{round(1 / LOST_TRACKING_REV)} joint revolution, "
-                f"{bound[j]:g} counts)"
-            )
-        if m["diverged"]:
-            m["problems"].append(
-                "diverged: the simulation became unstable (NaN or a MuJoCo warning) at "
-                f"t = {self.t[max(self.k - 1, 0)]:g} s"
-            )
-        mine = set(sel.tolist())
-        m["problems"] += [text for i, text in ctx.sim.problems if i in mine]
-        window = scn["metrics"]["window"]
-        for e, ev in enumerate(scn["events"]):
-            # each simulation's window around its own event time (they may differ)
-            before, aft, times, scales = [], [], [], []
-            for row, i in enumerate(sel):
-                ev_i = ctx.scenarios[int(i)]["events"][e]
-                t_e = ev_i["t"]
-                times.append(t_e)
-                scales.append(ev_i["scale"])
-                before.append(err[row, (t > t_e - window) & (t <= t_e)])
-                aft.append(err[row, (t > t_e) & (t <= t_e + window)])
-            m["events"].append(
-                {
-                    "t": ev["t"] if len(set(times)) == 1 else times,
-                    "type": ev["type"],
-                    "scale": ev["scale"] if len(set(scales)) == 1 else scales,
-                    "before": _window_stats(np.concatenate(before)[None]),
-                    "after": _window_stats(np.concatenate(aft)[None]),
-                }
-            )
-        return m
-
-
-def _window_stats(err: np.ndarray) -> dict[str, Any]:
-    """err: (nsim, n, 3) in LSB -> per-joint figures."""
-    if err.shape[1] == 0:
-        return {"n": 0}
-    a = np.abs(err)
-    return {
-        "n": int(err.shape[1]),
-        "within_1lsb": [float(x) for x in (a <= 1.0).mean(axis=(0, 1))],
-        "max_abs_error_lsb": [float(x) for x in a.max(axis=(0, 1))],
-        "rms_error_lsb": [float(x) for x in np.sqrt((err**2).mean(axis=(0, 1)))],
-    }
-
-
-def _controller_bank(
-    scenarios: Sequence[Scenario], lsb: np.ndarray, wrap, nominal: Mapping[str, Any] | None = None
-) -> ControllerBank:
-    groups: dict[str, tuple[list[int], Scenario]] = {}
-    for i, scn in enumerate(scenarios):
-        key = repr((sorted(scn["controller"].items()), float(lsb[i])))
-        groups.setdefault(key, ([], scn))[0].append(i)
-    bank = []
-    for ids, scn in groups.values():
-        c = make_controller(scn, float(lsb[ids[0]]), nominal)
-        bank.append((np.array(ids), wrap(c) if wrap is not None else c))
-    return ControllerBank(bank)
 
 
 def setup(
@@ -571,7 +84,7 @@ def setup(
         sim.record_also(extra)
     reference = build_reference(scn, refmod.ArmGeometry.from_model(model))
     lsb = np.array([2 * math.pi / 2 ** s["plant"]["encoder_bits"] for s in scenarios])
-    ctrl = _controller_bank(scenarios, lsb, wrap_controller, plant.nominal(scn["plant"]))
+    ctrl = controller_bank(scenarios, lsb, wrap_controller, plant.nominal(scn["plant"]))
     h = sim.timestep
     n = steps_per_period(scn["controller"]["period"], h, "[controller].period")
     total = int(round(scn["scenario"]["duration"] / h))
@@ -681,14 +194,14 @@ class Episode:
         for s in sinks:
             s.sample(k, step0 * sim.timestep, r[..., 0], self.psi, state, profile)
         for a, b in self._chunked(self.schedule.pieces(step0, nk)):
-            _events(self.ctx.plant, sim, self.schedule, step0 + a, sinks)
+            apply_events(self.ctx.plant, sim, self.schedule, step0 + a, sinks)
             u = profile[:, a:b] if (a, b) != (0, n) else profile
             rec = sim.rollout(np.ascontiguousarray(u))
             for s in sinks:
                 s.physics(step0 + a, rec, u)
             self.acc.physics(step0 + a, rec, u)
         if step0 + nk == self.total:  # an event at the very end of the run
-            _events(self.ctx.plant, sim, self.schedule, self.total, sinks, notify=False)
+            apply_events(self.ctx.plant, sim, self.schedule, self.total, sinks, notify=False)
         self.psi = self._read_encoders()  # t_{k+1}: this sample, the next's input
         self.ok = self.acc.sample(k, step0 + nk, self.psi, state)
         self.k = k + 1
@@ -705,13 +218,13 @@ class Episode:
         return out
 
     def abort(self) -> None:
-        _close_sinks(self.started, keep_going=True)
+        close_sinks(self.started, keep_going=True)
 
     def finish(self, raise_sink_errors: bool = True) -> RunResult:
         """Close the sinks and compute the metrics. A sink that fails to close is raised
         (after every sink was closed), or with raise_sink_errors=False noted in the
         metrics' `problems` so that the result is not lost."""
-        errors = _close_sinks(self.started, collect=not raise_sink_errors)
+        errors = close_sinks(self.started, collect=not raise_sink_errors)
         result = self.acc.result(time.perf_counter() - self.wall0)
         for sink, exc in errors:
             note = f"output {type(sink).__name__} failed: {exc}"
@@ -904,42 +417,6 @@ def _run_episode(
     return ep
 
 
-def _events(plant: Plant, sim: Simulator, schedule: EventSchedule, step: int, sinks, notify=True):
-    for ev, ids in schedule.at.get(step, ()):
-        plant.events[ev["type"]].apply(sim, ev, ids)
-        if notify:
-            for s in sinks:
-                s.event(step, ev)
-
-
-def _close_sinks(
-    sinks: Sequence[Sink], keep_going: bool = False, collect: bool = False
-) -> list[tuple[Sink, Exception]]:
-    """Close every sink even if one fails; the first failure is raised afterwards, or
-    only reported when another exception is already on its way (keep_going), or
-    returned as (sink, error) pairs (collect)."""
-    first: BaseException | None = None
-    failed: list[tuple[Sink, Exception]] = []
-    for s in sinks:
-        try:
-            s.close()
-        except Exception as exc:
-            if keep_going:
-                print(f"rimp-arm: closing {type(s).__name__} failed: {exc!r}", file=sys.stderr)
-            elif collect:
-                failed.append((s, exc))
-            elif first is None:
-                first = exc
-        except BaseException as exc:  # KeyboardInterrupt while finishing: finish the rest
-            if keep_going:
-                print(f"rimp-arm: closing {type(s).__name__} interrupted: {exc!r}", file=sys.stderr)
-            elif first is None:
-                first = exc
-    if first is not None:
-        raise first
-    return failed
-
-
 def run(
     scenario: str,
     *,
@@ -958,153 +435,3 @@ def run(
     if per_sim:
         return run_scenario(load_batch(scenario, flat, controller, per_sim), sinks)
     return run_scenario(load_for_run(scenario, flat, controller), sinks)
-
-
-def flatten_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """Keyword overrides section__key=value (and a dict under `overrides`) as --set keys."""
-    flat: dict[str, Any] = {}
-    for key, value in overrides.items():
-        if key == "overrides":
-            flat.update(value)
-        else:
-            flat[key.replace("__", ".", 1)] = value
-    return flat
-
-
-def per_sim_keys(scn: Scenario) -> list[str]:
-    """The --set keys that may differ between the simulations of one batch."""
-    keys = [f"plant.{k}" for k in get_plant(scn["scenario"]["model"]).per_sim_params]
-    keys.append("plant.encoder_bits")
-    keys += [f"controller.{k}" for k in REGISTRY[scn["controller"]["name"]].params]
-    for i, ev in enumerate(scn["events"]):
-        keys += [f"events.{i}.t", *(f"events.{i}.{k}" for k in ev if k not in ("t", "type"))]
-    return keys
-
-
-def load_batch(
-    scenario: str,
-    overrides: Mapping[str, Any],
-    controller: str | None,
-    per_sim: Mapping[str, Sequence[Any]],
-    note: Callable[[str], None] | None = None,
-) -> list[Scenario]:
-    """One validated scenario per simulation: the i-th has overrides plus the i-th value of
-    every per_sim key (so simulation i equals `rimp-arm run` with those --set values). Only
-    `per_sim_keys` may differ; [scenario].nsim is the length of the lists."""
-    lengths = {len(v) for v in per_sim.values()}
-    if len(lengths) != 1 or 0 in lengths:
-        raise ScenarioError(f"{scenario}: per_sim: every list needs the same length >= 1")
-    first = {k: v[0] for k, v in per_sim.items()}
-    base = load_for_run(scenario, {**overrides, **first}, controller, note)
-    # the sizing keys compile into the model: run_scenario gives each value its own batch
-    model_keys = [f"plant.{k}" for k in get_plant(base["scenario"]["model"]).model_params]
-    allowed = per_sim_keys(base) + model_keys
-    for key in per_sim:
-        if key not in allowed:
-            raise ScenarioError(
-                f"{base.path}: per_sim: {key}: cannot differ between the simulations of one "
-                f"run; allowed: {', '.join(allowed)}"
-            )
-    (n,) = lengths
-    out = []
-    for i in range(n):
-        over = {**overrides, **{k: v[i] for k, v in per_sim.items()}, "scenario.nsim": 1}
-        out.append(load_for_run(scenario, over, controller))
-    return out
-
-
-def load_for_run(
-    scenario: str,
-    overrides: Mapping[str, Any],
-    controller: str | None,
-    note: Callable[[str], None] | None = None,
-) -> Scenario:
-    """Load with overrides; `controller` replaces [controller].name and drops the
-    parameters the new law does not have (reported through note)."""
-    overrides = dict(overrides)
-    if controller is not None:
-        if controller not in REGISTRY:
-            raise ScenarioError(
-                f"--controller {controller}: unknown controller; allowed: " + ", ".join(REGISTRY)
-            )
-        path = resolve(scenario)
-        try:
-            raw = tomllib.loads(read_text(path))
-        except ValueError as exc:
-            raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-        cls = REGISTRY[controller]
-        table = raw.get("controller", {})
-        other = table.get("name") != controller  # the file's values are another law's
-        for key in table:
-            if key in ("name", "period") or f"controller.{key}" in overrides:
-                continue
-            if key not in cls.params:
-                overrides[f"controller.{key}"] = DELETE
-                if note:
-                    note(f"note: ignoring [controller].{key} (not a parameter of {controller})")
-            elif other and note:  # the same name may mean something else in another law
-                note(
-                    f"note: keeping [controller].{key} = {table[key]!r} of {table.get('name')} "
-                    f"for {controller} ({cls.params[key].doc})"
-                )
-        overrides["controller.name"] = controller
-    return load(scenario, overrides)
-
-
-def format_table(m: Mapping[str, Any]) -> str:
-    """The metrics as a plain-text table."""
-    lines = [
-        (f"{m['pooled']}\n" if "pooled" in m else "")
-        + f"scenario {m['scenario']}  controller {m['controller']}  "
-        f"dt {m['period_s'] * 1e3:g} ms  encoder {m['encoder_bits']} bit "
-        f"(1 LSB = {m['lsb_rad'] * 1e3:.3f} mrad)",
-        f"{'joint':9s} {'within 1 LSB':>12s} {'after settle':>12s} {'max |e| LSB':>11s} "
-        f"{'RMS LSB':>8s} {'RMS mrad':>8s} {'RMS cont.':>9s}",
-    ]
-
-    def pct(x: float) -> str:
-        return f"{100 * x:11.1f}%" if x == x else f"{'n/a':>12s}"  # NaN: too few samples
-
-    for name, j in m["joints"].items():
-        lines.append(
-            f"{name:9s} {pct(j['within_1lsb'])} "
-            f"{pct(j['within_1lsb_after_settle'])} "
-            f"{j['max_abs_error_lsb']:11.2f} {j['rms_error_lsb']:8.2f} "
-            f"{j['rms_error_rad'] * 1e3:8.3f} {j['rms_error_continuous_lsb']:9.2f}"
-        )
-    for ev in m["events"]:
-        scale = ev["scale"] if isinstance(ev["scale"], list) else [ev["scale"]]
-        label = ev["type"] + (
-            " x" + "/".join(f"{x:g}" for x in scale) if scale[0] is not None else ""
-        )
-        for when in ("before", "after"):
-            w = ev[when]
-            if not w.get("n"):
-                continue
-            within = "/".join(f"{100 * x:.0f}%" for x in w["within_1lsb"])
-            mx = "/".join(f"{x:.1f}" for x in w["max_abs_error_lsb"])
-            at = ev["t"] if isinstance(ev["t"], list) else [ev["t"]]
-            lines.append(
-                f"  event {label} at {'/'.join(f'{x:g}' for x in at)} s, {when:6s}: "
-                f"within 1 LSB {within}, "
-                f"max |e| {mx} LSB"
-            )
-    lines.append(
-        f"tool path RMS {m['tool_path_rms_mm']:.2f} mm   sim {m['sim_time_s']:.2f} s in "
-        f"{m['wall_time_s']:.2f} s wall (x{m['real_time_factor']:.1f} real time"
-        + (
-            f" per simulation, {m['sim_seconds_per_wall_second']:.1f} sim s / wall s in all"
-            if m["nsim"] > 1
-            else ""
-        )
-        + ")   "
-        f"diverged {'YES' if m['diverged'] else 'no'}"
-    )
-    if any(
-        j["within_1lsb_after_settle"] != j["within_1lsb_after_settle"] for j in m["joints"].values()
-    ):
-        lines.append(
-            f"  (n/a after settle: fewer than {MIN_SAMPLES} samples after [metrics].settle)"
-        )
-    lines += [f"PROBLEM: {p}" for p in m.get("problems", [])]
-    return "\n".join(lines)

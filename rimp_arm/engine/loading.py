@@ -1,0 +1,139 @@
+"""Scenarios as the engine runs them: validated with overrides, one per simulation of a
+batch, the keys that may differ, and the reference they describe (cached)."""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+import rimp_arm.reference as refmod
+from rimp_arm.config.scenario import (
+    DELETE,
+    Scenario,
+    ScenarioError,
+    load,
+    read_text,
+    resolve,
+)
+from rimp_arm.controllers import REGISTRY
+from rimp_arm.plants import get_plant
+
+#: references built in this process, by (reference table, geometry): a Reference does not
+#: change once built, and repeated runs (reproduce, sweeps, benchmarks) reuse it
+_REFERENCES: dict[tuple, refmod.Reference] = {}
+
+
+def build_reference(scn: Scenario, geometry: refmod.ArmGeometry) -> refmod.Reference:
+    r = scn["reference"]
+    key = (
+        repr(sorted(r.items())),
+        *(
+            tuple(np.atleast_1d(getattr(geometry, f)).tolist())
+            for f in geometry.__dataclass_fields__
+        ),
+    )
+    ref = _REFERENCES.get(key)
+    if ref is not None:
+        return ref
+    try:
+        ref = refmod.REFERENCE_TYPES[r["type"]].build(r, geometry)
+    except (refmod.UnreachableError, ValueError) as exc:
+        raise ScenarioError(f"{scn.path}: [reference]: {exc}") from None
+    if len(_REFERENCES) >= 64:
+        _REFERENCES.clear()
+    _REFERENCES[key] = ref
+    return ref
+
+
+def flatten_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Keyword overrides section__key=value (and a dict under `overrides`) as --set keys."""
+    flat: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key == "overrides":
+            flat.update(value)
+        else:
+            flat[key.replace("__", ".", 1)] = value
+    return flat
+
+
+def per_sim_keys(scn: Scenario) -> list[str]:
+    """The --set keys that may differ between the simulations of one batch."""
+    keys = [f"plant.{k}" for k in get_plant(scn["scenario"]["model"]).per_sim_params]
+    keys.append("plant.encoder_bits")
+    keys += [f"controller.{k}" for k in REGISTRY[scn["controller"]["name"]].params]
+    for i, ev in enumerate(scn["events"]):
+        keys += [f"events.{i}.t", *(f"events.{i}.{k}" for k in ev if k not in ("t", "type"))]
+    return keys
+
+
+def load_batch(
+    scenario: str,
+    overrides: Mapping[str, Any],
+    controller: str | None,
+    per_sim: Mapping[str, Sequence[Any]],
+    note: Callable[[str], None] | None = None,
+) -> list[Scenario]:
+    """One validated scenario per simulation: the i-th has overrides plus the i-th value of
+    every per_sim key (so simulation i equals `rimp-arm run` with those --set values). Only
+    `per_sim_keys` may differ; [scenario].nsim is the length of the lists."""
+    lengths = {len(v) for v in per_sim.values()}
+    if len(lengths) != 1 or 0 in lengths:
+        raise ScenarioError(f"{scenario}: per_sim: every list needs the same length >= 1")
+    first = {k: v[0] for k, v in per_sim.items()}
+    base = load_for_run(scenario, {**overrides, **first}, controller, note)
+    # the sizing keys compile into the model: run_scenario gives each value its own batch
+    model_keys = [f"plant.{k}" for k in get_plant(base["scenario"]["model"]).model_params]
+    allowed = per_sim_keys(base) + model_keys
+    for key in per_sim:
+        if key not in allowed:
+            raise ScenarioError(
+                f"{base.path}: per_sim: {key}: cannot differ between the simulations of one "
+                f"run; allowed: {', '.join(allowed)}"
+            )
+    (n,) = lengths
+    out = []
+    for i in range(n):
+        over = {**overrides, **{k: v[i] for k, v in per_sim.items()}, "scenario.nsim": 1}
+        out.append(load_for_run(scenario, over, controller))
+    return out
+
+
+def load_for_run(
+    scenario: str,
+    overrides: Mapping[str, Any],
+    controller: str | None,
+    note: Callable[[str], None] | None = None,
+) -> Scenario:
+    """Load with overrides; `controller` replaces [controller].name and drops the
+    parameters the new law does not have (reported through note)."""
+    overrides = dict(overrides)
+    if controller is not None:
+        if controller not in REGISTRY:
+            raise ScenarioError(
+                f"--controller {controller}: unknown controller; allowed: " + ", ".join(REGISTRY)
+            )
+        path = resolve(scenario)
+        try:
+            raw = tomllib.loads(read_text(path))
+        except ValueError as exc:
+            raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        cls = REGISTRY[controller]
+        table = raw.get("controller", {})
+        other = table.get("name") != controller  # the file's values are another law's
+        for key in table:
+            if key in ("name", "period") or f"controller.{key}" in overrides:
+                continue
+            if key not in cls.params:
+                overrides[f"controller.{key}"] = DELETE
+                if note:
+                    note(f"note: ignoring [controller].{key} (not a parameter of {controller})")
+            elif other and note:  # the same name may mean something else in another law
+                note(
+                    f"note: keeping [controller].{key} = {table[key]!r} of {table.get('name')} "
+                    f"for {controller} ({cls.params[key].doc})"
+                )
+        overrides["controller.name"] = controller
+    return load(scenario, overrides)
