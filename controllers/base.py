@@ -3,7 +3,7 @@
 A controller sees, at each sampling instant t_k, for every channel (one joint of one
 simulation) only that channel's encoder reading psi(t_k), its reference samples
 r(t_k), r(t_k + dt), ..., r(t_k + preview dt), and its own internal state. It returns the
-valve-current profile u(t_k + tau), 0 < tau <= dt, for the next interval on the physics
+command profile u(t_k + tau), 0 < tau <= dt, for the next interval on the physics
 grid. This module must not import mujoco or any logger (one-way dependencies).
 
 Decentralisation is structural: the engine flattens (nsim, njoint) into channels and
@@ -127,7 +127,7 @@ class Controller:
         psi: (nsim, njoint) encoder readings at t_k (rad, quantised).
         ref: (nsim, njoint, 1 + preview) reference r(t_k + i dt), i = 0..preview (rad).
         nstep: physics steps in the interval.
-        Returns the valve-current profile, (nsim, nstep, njoint), for
+        Returns the command profile, (nsim, nstep, njoint), for
         tau = h, 2h, ..., dt (h the physics step), in [-1, 1].
         """
         if ref.shape[-1] < 1 + self.preview:

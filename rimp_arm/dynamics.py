@@ -19,10 +19,11 @@ class ArmDynamics:
     may differ, be dropped or picked up)."""
 
     def __init__(self, model: Any, plant: Any, payload_mass: float | None = None) -> None:
-        if plant.name != "electric":
+        if not plant.torque_driven:
             raise ValueError(
                 f"a computed-torque baseline needs the arm's rigid-body model; the {plant.name!r} "
-                'plant has none (its actuators are not torque sources); allowed: model = "electric"'
+                "plant has none (its actuators are not torque sources); allowed: a torque-driven "
+                "model (Plant.torque_driven)"
             )
         kwargs = {} if payload_mass is None else {"payload_mass": payload_mass}
         self.model = rigid_payload_model(**kwargs)

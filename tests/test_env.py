@@ -130,3 +130,13 @@ def test_decentralised_policy_is_per_joint():
     np.testing.assert_allclose(act[:, 0], want)
     assert seen == [0, 1, 2] and act.shape == (3, 1)
     env.step(act)
+
+
+def test_action_is_named_for_the_plants_command():
+    """The action spec says what it drives: valve currents on the hydraulic arm, normalised
+    motor torques on the electric one (the plant's `command`); JointView keeps the name."""
+    hyd = Environment("painting_line", scenario__duration=1.0)
+    ele = Environment("electric_painting_line", scenario__duration=1.0)
+    assert hyd.action_spec().name == "valve_current"
+    assert ele.action_spec().name == "motor_torque"
+    assert JointView(ele).action_spec().name == "motor_torque"

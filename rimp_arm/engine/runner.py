@@ -185,7 +185,7 @@ class Episode:
         return np.broadcast_to(r, (self.sim.nsim, *r.shape[1:])) if self.sim.nsim > 1 else r
 
     def advance(self, profile: np.ndarray, state: Mapping[str, np.ndarray], r=None) -> bool:
-        """Apply the valve-current profile (nsim, nstep, nu) over interval k, with events
+        """Apply the command profile (nsim, nstep, nu) over interval k, with events
         at their steps; then sample t_{k+1}. False once a simulation diverged."""
         sim, n, k, sinks = self.sim, self.n, self.k, self.sinks
         step0 = k * n

@@ -25,6 +25,7 @@ from dm_env import specs
 
 from rimp_arm.config.scenario import Scenario
 from rimp_arm.engine.runner import Episode, flatten_overrides, load_for_run
+from rimp_arm.plants import get_plant
 
 #: reward(err_lsb (3,), observation) -> float: err_lsb = r(t_k) - encoder, in counts
 RewardFn = Callable[[np.ndarray, Mapping[str, np.ndarray]], float]
@@ -89,7 +90,9 @@ class Environment(dm_env.Environment):
         step = physics_timestep(self.scn["scenario"]["model"])
         self.nstep = steps_per_period(self.scn["controller"]["period"], step)
         shape = (3,) if action == "hold" else (self.nstep, 3)
-        self._action_spec = specs.BoundedArray(shape, np.float64, -1.0, 1.0, name="valve_current")
+        # named for what the plant's command is: valve currents, or normalised motor torques
+        command = get_plant(self.scn["scenario"]["model"]).command[0]
+        self._action_spec = specs.BoundedArray(shape, np.float64, -1.0, 1.0, name=command)
         self._obs_spec = OrderedDict(
             encoder=specs.Array((3,), np.float64, name="encoder"),
             reference=specs.Array((3, 1 + self.preview), np.float64, name="reference"),
@@ -179,7 +182,7 @@ class JointView(dm_env.Environment):
         self.env = env
         inner = env.action_spec()
         shape = (3, 1) if inner.shape == (3,) else (3, inner.shape[0])
-        self._action_spec = specs.BoundedArray(shape, np.float64, -1.0, 1.0, name="valve_current")
+        self._action_spec = specs.BoundedArray(shape, np.float64, -1.0, 1.0, name=inner.name)
         p = env.preview
         self._obs_spec = OrderedDict(
             encoder=specs.Array((3, 1), np.float64, name="encoder"),
