@@ -8,6 +8,7 @@ import json
 import os
 import sys
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -436,45 +437,32 @@ def _map_section(out: Path, quick: bool, workers: int | None) -> tuple[list[str]
     return report_lines(bm, map_plot(bm, out)), blob
 
 
-def reproduce(
-    out: Path, quick: bool = False, echo=print, workers: int = 0, section: str = "all"
-) -> dict[str, Any]:
-    """Run every law in every condition, one after another here (workers = 0), or in
-    parallel on the sweeps' Dask LocalCluster with `workers` processes (None: one per core);
-    write report.md, metrics.json and PNGs into out. The report is the same either way.
-    section: "4" (the hydraulic arm's sampled-data laws), "map" (where they hold,
-    `rimp_arm.studies.boundary`, on the sweep's cluster), "3" (the model-reference laws on
-    the electric arm, `rimp_arm.studies.reproduce3`, in this process) or "all"."""
-    out.mkdir(parents=True, exist_ok=True)
-    s3 = None
-    if section in ("3", "all"):
-        from rimp_arm.studies.reproduce3 import plots3, section3
+@dataclass
+class Section4:
+    """Section 4 as run and judged: per condition and law the run and its metrics, the same
+    payload events on the variant, the claims' verdicts, the slow-update table, the fit of
+    model (3) and the arm's lowest modes."""
 
-        s3 = section3(quick, echo)
-        s3_plots = plots3(out, s3)
-        s3_lines = s3["lines"] + [f"![{p}]({p})" for p in s3_plots] + [""]
-    if section == "3":
-        lines = ["# rimp-arm: reproduction of the paper's section-3 claims", "", *s3_lines]
-        lines += [f"Command: `rimp-arm reproduce --section 3{' --quick' if quick else ''}`.", ""]
-        (out / "report.md").write_text("\n".join(lines))
-        blob3 = {"quick": quick, "section3": {"claims": s3["claims"], "results": s3["results"]}}
-        (out / "metrics.json").write_text(json.dumps(blob3, indent=2, allow_nan=True) + "\n")
-        return blob3
-    if section == "map":
-        map_lines, boundary = _map_section(out, quick, workers)
-        lines = ["# rimp-arm: where the sampled laws hold", "", *map_lines]
-        lines += [f"Command: `rimp-arm reproduce --section map{' --quick' if quick else ''}`.", ""]
-        (out / "report.md").write_text("\n".join(lines))
-        blob_map = {"quick": quick, "boundary": boundary}
-        (out / "metrics.json").write_text(json.dumps(blob_map, indent=2, allow_nan=True) + "\n")
-        return blob_map
+    runs: dict[str, dict[str, RunResult]]
+    metrics: dict[str, dict[str, Any]]
+    variant: dict[str, dict[str, RunResult]]
+    claims: list[dict]
+    slow: dict[str, Any]
+    ident: dict[str, Any]
+    modes: dict[float, Any]
+
+
+def run_section4(quick: bool, workers: int | None, echo=print) -> Section4:
+    """Run every law in every condition (and the payload events on the variant), the slow
+    update of (26) and the fit of model (3); judge the claims. Nothing is written."""
+    from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD, RATED_PAYLOAD_KG, load_model
+    from rimp_arm.studies.sizing import hydraulic_modes
+
     jobs: dict[Any, tuple] = {
         (cond, label): (_run, scenario, ctrl, params, quick)
         for cond, scenario in CONDITIONS.items()
         for label, ctrl, params in LAWS
     }
-    from rimp_arm.model import RATED_PAYLOAD
-
     on_variant = {"scenario.model": VARIANT, "plant.payload_mass": RATED_PAYLOAD[VARIANT]}
     for cond in VARIANT_CONDITIONS:
         for label, ctrl, params in LAWS:
@@ -482,35 +470,30 @@ def reproduce(
     jobs["table"] = (_table_convergence, quick)
     jobs["identify"] = (_summary_of_identify, quick)
     done = _run_jobs(jobs, workers)
-    runs: dict[str, dict[str, RunResult]] = {}
-    metrics: dict[str, dict[str, Any]] = {}
-    events: dict[str, list] = {}
-    for cond in CONDITIONS:
-        runs[cond], metrics[cond] = {}, {}
-        for label, _, _ in LAWS:
-            r = done[(cond, label)]
-            runs[cond][label] = r
-            metrics[cond][label] = r.metrics
-            events[cond] = r.metrics["events"]
+    runs = {cond: {label: done[(cond, label)] for label, _, _ in LAWS} for cond in CONDITIONS}
+    metrics = {c: {label: r.metrics for label, r in rs.items()} for c, rs in runs.items()}
+    for cond, rs in runs.items():
+        for label, r in rs.items():
             echo(f"  {cond:15s} {label:20s} within 1 LSB {_fmt3(r.metrics, 'within_1lsb', 100)} %")
     variant = {
         cond: {label: done[(VARIANT, cond, label)] for label, _, _ in LAWS}
         for cond in VARIANT_CONDITIONS
     }
-    claims = evaluate_claims(metrics)
-    slow = done["table"]
-    ident = done["identify"]
-    plots = _plots(out, runs, events)
-    from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD_KG, load_model
-    from rimp_arm.studies.sizing import hydraulic_modes
-
-    half = RATED_PAYLOAD_KG / 2
     modes = {
         kg: hydraulic_modes(load_model(payload_mass=kg), HOME_QPOS)[0]  # lowest first
-        for kg in (half, RATED_PAYLOAD_KG)
+        for kg in (RATED_PAYLOAD_KG / 2, RATED_PAYLOAD_KG)
     }
+    return Section4(
+        runs, metrics, variant, evaluate_claims(metrics), done["table"], done["identify"], modes
+    )
+
+
+def _intro_lines(s4: Section4, quick: bool) -> list[str]:
+    from rimp_arm.model import RATED_PAYLOAD_KG
+
+    half, full = sorted(s4.modes)
     nyquist = 0.5 / 0.05
-    low = min(m.simulated_hz for m in modes.values())
+    low = min(m.simulated_hz for m in s4.modes.values())
     premise = (
         f"{low / nyquist:.1f}x the {nyquist:g} Hz Nyquist frequency of the 50 ms sampling, "
         "as the paper's premise (model (5), time constants of 1-2 ms) needs"
@@ -518,8 +501,7 @@ def reproduce(
         else f"below the {nyquist:g} Hz Nyquist frequency of the 50 ms sampling, where the "
         "paper's premise (model (5), time constants of 1-2 ms) does not hold"
     )
-
-    lines = [
+    return [
         "# rimp-arm: reproduction of the paper's section-4 claims",
         "",
         f"{'Quick version (8 s runs). ' if quick else ''}Plant: the RIMP-1000 arm of "
@@ -531,19 +513,23 @@ def reproduce(
         "",
         f"The actuators are sized stiff, as the paper describes its arm (rated payload "
         f"{RATED_PAYLOAD_KG:g} kg, model README 'Sizing'). Their lowest oil-column mode is "
-        f"{modes[half].simulated_hz:.1f} Hz (damping {modes[half].simulated_zeta:.2f}) at "
-        f"`home` with {half:g} kg and {modes[RATED_PAYLOAD_KG].simulated_hz:.1f} Hz with "
-        f"{RATED_PAYLOAD_KG:g} kg: {premise}. The soft arm sized for 60 kg "
+        f"{s4.modes[half].simulated_hz:.1f} Hz (damping {s4.modes[half].simulated_zeta:.2f}) "
+        f"at `home` with {half:g} kg and {s4.modes[full].simulated_hz:.1f} Hz with "
+        f"{full:g} kg: {premise}. The soft arm sized for 60 kg "
         f"(`{VARIANT}`) is where the laws stop holding: the payload experiment below is "
         "repeated on it, and the last section maps the boundary between the two.",
         "",
         "Conditions: " + "; ".join(f"**{c}** = `{s}`" for c, s in CONDITIONS.items()) + ".",
         "",
+    ]
+
+
+def _claims_lines(s4: Section4) -> list[str]:
+    slow = s4.slow
+    return [
         "## Claims",
         "",
-    ]
-    lines += claim_lines(claims)
-    lines += [
+        *claim_lines(s4.claims),
         "",
         "How slow the update of (26) is: case (iii) on the painting stroke run for "
         f"{slow['duration']:g} s, fraction of sampling instants within 1 LSB per block "
@@ -552,6 +538,11 @@ def reproduce(
         + ". The misses fall at the highest commanded displacements per interval, whose "
         "table entries are visited a few times per stroke and adapt one step per visit.",
         "",
+    ]
+
+
+def _results_lines(metrics: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    lines = [
         "## Results",
         "",
         "| condition | law | within 1 LSB after settle (%) | max abs error (LSB) | "
@@ -576,8 +567,14 @@ def reproduce(
                 f"{_fmt3(m, 'max_abs_error_lsb', f='.2f')} | {_fmt3(m, 'rms_error_lsb', f='.2f')} "
                 f"| {m['tool_path_rms_mm']:.2f} | {evs} |"
             )
-    lines += [""] + _payload_experiment(metrics, runs, variant)
-    lines += [
+    return [*lines, ""]
+
+
+def _identify_lines(ident: Mapping[str, Any]) -> list[str]:
+    dom = min(j["g_dominance"] for j in ident["joints"].values())
+    var = max(j["gain_variation"] for j in ident["joints"].values())
+    taus = max(j["tau_max_ms"] for j in ident["joints"].values())
+    return [
         "## Conceptual model (3)/(5) along the painting path",
         "",
         f"Open-loop drive of `{ident['scenario']}` (u = K_p0 dr/dt, no feedback) plus a "
@@ -585,63 +582,87 @@ def reproduce(
         "held 50-150 ms); model (3) "
         f"J psi'' + g psi' = u fitted in {ident['window_s']:g} s windows.",
         "",
-    ]
-    lines += _identify_table(ident)
-    dom = min(j["g_dominance"] for j in ident["joints"].values())
-    var = max(j["gain_variation"] for j in ident["joints"].values())
-    taus = max(j["tau_max_ms"] for j in ident["joints"].values())
-    lines += [
+        *_identify_table(ident),
         "",
         f"g psi' dominates J psi'' by a factor of at least {dom:.1f} on every joint "
         f"({'as' if dom > 3 else 'unlike what'} the paper found for RIMP-1000); the fitted "
         f"time constants are at most {taus:.1f} ms (paper: at most 1-2 ms); the velocity "
         f"gain varies by up to a factor {var:.2f} along the path.",
         "",
+    ]
+
+
+def section4_lines(s4: Section4, quick: bool, plots: list[str]) -> list[str]:
+    """The report's section 4, written from what `run_section4` gave."""
+    return [
+        *_intro_lines(s4, quick),
+        *_claims_lines(s4),
+        *_results_lines(s4.metrics),
+        *_payload_experiment(s4.metrics, s4.runs, s4.variant),
+        *_identify_lines(s4.ident),
         "## Plots",
         "",
-    ]
-    lines += [f"![{p}]({p})" for p in plots]
-    lines += [""]
-    if s3 is not None:
-        lines += s3_lines
-    boundary = None
-    if section == "all":
-        echo("  the boundary map (on the sweep machinery)")
-        map_lines, boundary = _map_section(out, quick, workers)
-        lines += map_lines
-    lines += [
-        "Every metric: `metrics.json`. Command: `rimp-arm reproduce"
-        + (" --quick" if quick else "")
-        + (f" --section {section}" if section != "all" else "")
-        + f" --out {out}`.",
+        *(f"![{p}]({p})" for p in plots),
         "",
     ]
-    report = "\n".join(lines)
-    (out / "report.md").write_text(report)
-    blob = {
-        "quick": quick,
-        "claims": claims,
-        "identify": ident,
-        "table_convergence": slow,
-        "results": metrics,
-    }
-    if s3 is not None:
+
+
+TITLES = {
+    "3": "# rimp-arm: reproduction of the paper's section-3 claims",
+    "map": "# rimp-arm: where the sampled laws hold",
+}
+
+
+def reproduce(
+    out: Path, quick: bool = False, echo=print, workers: int = 0, section: str = "all"
+) -> dict[str, Any]:
+    """Run every law in every condition, one after another here (workers = 0), or in
+    parallel on the sweeps' Dask LocalCluster with `workers` processes (None: one per core);
+    write report.md, metrics.json and PNGs into out. The report is the same either way.
+    section: "4" (the hydraulic arm's sampled-data laws), "map" (where they hold,
+    `rimp_arm.studies.boundary`, on the sweep's cluster), "3" (the model-reference laws on
+    the electric arm, `rimp_arm.studies.reproduce3`, in this process) or "all".
+    Returns metrics.json's content; its "summary" holds the lines `rimp-arm reproduce`
+    prints (the claims of each section run)."""
+    out.mkdir(parents=True, exist_ok=True)
+    lines: list[str] = []
+    blob: dict[str, Any] = {"quick": quick}
+    summary: list[str] = []
+    if section in ("4", "all"):
+        s4 = run_section4(quick, workers, echo)
+        lines += section4_lines(s4, quick, _plots(out, s4.runs, _events_of(s4)))
+        blob.update(claims=s4.claims, identify=s4.ident, table_convergence=s4.slow)
+        blob["results"] = s4.metrics
+        summary += [*_intro_lines(s4, quick), *_claims_lines(s4)]
+    if section in ("3", "all"):
+        from rimp_arm.studies.reproduce3 import plots3, section3
+
+        s3 = section3(quick, echo)
+        s3_lines = s3["lines"] + [f"![{p}]({p})" for p in plots3(out, s3)] + [""]
+        lines += s3_lines if lines else [TITLES["3"], "", *s3_lines]
         blob["section3"] = {"claims": s3["claims"], "results": s3["results"]}
-    if boundary is not None:
-        blob["boundary"] = boundary
+        summary += s3_lines[: s3_lines.index("### Results")] if "### Results" in s3_lines else []
+    if section in ("map", "all"):
+        echo("  the boundary map (on the sweep machinery)")
+        map_lines, blob["boundary"] = _map_section(out, quick, workers)
+        lines += map_lines if lines else [TITLES["map"], "", *map_lines]
+        summary += [ln for ln in map_lines if ln.startswith("- ")]
+    opts = (" --quick" if quick else "") + (f" --section {section}" if section != "all" else "")
+    lines += [f"Every metric: `metrics.json`. Command: `rimp-arm reproduce{opts} --out {out}`.", ""]
+    (out / "report.md").write_text("\n".join(lines))
     (out / "metrics.json").write_text(json.dumps(blob, indent=2, allow_nan=True) + "\n")
-    return blob
+    return {**blob, "summary": summary}
+
+
+def _events_of(s4: Section4) -> dict[str, list]:
+    return {cond: next(iter(rs.values())).metrics["events"] for cond, rs in s4.runs.items()}
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out)
     echo = (lambda *a: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     blob = reproduce(out, quick=args.quick, echo=echo, workers=args.workers, section=args.section)
-    text = (out / "report.md").read_text()
-    head = text.split("## Conceptual")[0].strip()
-    if "## Section 3" in text and "## Section 3" not in head:
-        head += "\n\n" + text[text.index("## Section 3") :].split("### Results")[0].strip()
-    print(head)
+    print("\n".join(blob["summary"]).strip())
     print(f"\nreport: {out / 'report.md'}")
     return 0 if blob else 1
 
