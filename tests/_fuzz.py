@@ -169,3 +169,25 @@ def run_cli(argv: list[str]) -> tuple[int, str]:
     if "the run failed:" in text:  # main's last resort: an exception no check anticipated
         return -1, text
     return code, text
+
+
+def exit_problem(code: int, err: str, invalid: bool, key: str | None = None) -> str | None:
+    """What is wrong with `rimp-arm run --quiet`'s exit for a case, or None. Each case must
+    give one of: 2 with a "rimp-arm: error:" line (naming the --set key when one was set),
+    always so for input invalid by construction; 1 with a reason line "rimp-arm: <why>"
+    (diverged, tracking lost, a problem) and no error line; 0 with nothing on stderr."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    if invalid and code != 2:
+        return f"invalid by construction, exit {code} instead of 2"
+    if code == 2:
+        if not any(ln.startswith("rimp-arm: error:") for ln in lines):
+            return "exit 2 without a 'rimp-arm: error:' message"
+        if key is not None and key.split(".")[0] not in err:
+            return f"exit 2, but the message does not name {key!r}"
+        return None
+    if code == 1:
+        reasons = [ln for ln in lines if ln.startswith("rimp-arm: ") and "error:" not in ln]
+        return None if reasons else "exit 1 without a reason line"
+    if code == 0:
+        return None if not lines else f"exit 0 with stderr {lines[:2]}"
+    return f"exit {code}: not 0, 1 or 2"

@@ -4,7 +4,7 @@ cases here (derandomized, so CI sees the same ones); `python benchmarks/fuzz_cli
 runs thousands."""
 
 import pytest
-from _fuzz import file_case, run_cli, set_case
+from _fuzz import exit_problem, file_case, run_cli, set_case
 from hypothesis import HealthCheck, given, settings
 
 FUZZ = settings(
@@ -21,12 +21,9 @@ FUZZ = settings(
 def test_set_values_never_traceback(case):
     argv, invalid = case
     code, err = run_cli(argv)
-    assert code in (0, 1, 2), (argv, code, err)
     assert "Traceback" not in err, (argv, err)
-    if invalid:
-        assert code == 2 and "rimp-arm: error:" in err, (argv, code, err)
-    if code == 2:
-        assert err.strip(), argv  # a message says why
+    key = argv[-1].split("=", 1)[0]
+    assert exit_problem(code, err, invalid, key) is None, (argv, code, err)
 
 
 @pytest.mark.slow
@@ -35,10 +32,22 @@ def test_set_values_never_traceback(case):
 def test_mutated_files_never_traceback(data, tmp_path):
     argv, invalid = data.draw(file_case(tmp_path))
     code, err = run_cli(argv)
-    assert code in (0, 1, 2), (argv, code, err)
     assert "Traceback" not in err, (argv, err)
-    if invalid:
-        assert code == 2, (argv, code, err)
+    assert exit_problem(code, err, invalid) is None, (argv, code, err)
+
+
+def test_exit_statement_can_fail():
+    """Negative controls of the exit statement the fuzz tests check."""
+    assert exit_problem(0, "", invalid=True) is not None
+    assert exit_problem(2, "some text", invalid=False) is not None
+    assert exit_problem(2, "rimp-arm: error: [plant].x: bad", False, "reference.speed") is not None
+    assert exit_problem(1, "", invalid=False) is not None
+    assert exit_problem(0, "rimp-arm: tracking lost", invalid=False) is not None
+    assert exit_problem(-1, "ValueError: x", invalid=False) is not None
+    assert exit_problem(1, "rimp-arm: diverged: ...", invalid=False) is None
+    assert (
+        exit_problem(2, "rimp-arm: error: --set reference.speed=x", True, "reference.speed") is None
+    )
 
 
 @pytest.mark.parametrize(
