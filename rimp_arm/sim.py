@@ -14,7 +14,7 @@ from typing import ClassVar
 
 import mujoco
 import numpy as np
-from mujoco.batch import Batch
+from mujoco.batch import Batch, SimulationError
 
 from rimp_arm.model import (
     JOINTS,
@@ -182,6 +182,8 @@ class Simulator:
         self.step_count = 0
         #: (simulation, one line) per thing that went wrong in a run (a refused pick-up, ...)
         self.problems: list[tuple[int, str]] = []
+        #: simulation -> the MuJoCo error that stopped it (it keeps its state; the others run)
+        self.errors: dict[int, str] = {}
         #: fields every rollout records (RECORD plus what sinks asked for)
         self.record: tuple[str, ...] = RECORD
         self._out: dict[int, dict[str, np.ndarray]] = {}
@@ -409,15 +411,25 @@ class Simulator:
             and control.shape == (self.nsim, nstep, self.model.nu)
         ):
             b = self.batch
-            b._check(
-                None, b._b.rollout(None, nstep, control, self._ctrl_spec, self._records[nstep])
-            )
+            try:
+                b._check(
+                    None, b._b.rollout(None, nstep, control, self._ctrl_spec, self._records[nstep])
+                )
+            except SimulationError as exc:  # theirs alone: the others ran to completion
+                self._note_errors(exc)
         else:
-            self.batch.rollout(nstep, control=control, record=self.record, out=out)
+            try:
+                self.batch.rollout(nstep, control=control, record=self.record, out=out)
+            except SimulationError as exc:
+                self._note_errors(exc)
         if self.held.any() and ("xpos" in out or "xquat" in out):
             self._fix_payload_records(out)
         self.step_count += nstep
         return out
+
+    def _note_errors(self, exc: SimulationError) -> None:
+        for i in np.asarray(exc.ids).tolist():
+            self.errors.setdefault(int(i), self.batch.error(int(i)) or "a MuJoCo error")
 
     def warnings(self) -> np.ndarray:
         """MuJoCo warning counts per simulation (mjData.warning[:].number summed)."""

@@ -112,6 +112,17 @@ class Metrics:
         self.nphys = 0
         self.k = 0
         self.diverged = False
+        # each simulation runs until it fails (NaN, a MuJoCo warning or error, lost tracking),
+        # then is frozen out of the figures: its first `valid_k` samples and `nphys_sim`
+        # physics steps are its own; the others run on, as in a batch without it
+        self.alive = np.ones(nsim, dtype=bool)
+        self.valid_k = np.zeros(nsim, dtype=int)
+        self.nphys_sim = np.zeros(nsim, dtype=int)
+        #: simulation -> (t of the sample that found it, "diverged" | "lost_tracking", why)
+        self.failure: dict[int, tuple[float, str, str]] = {}
+        bits = np.array([s["plant"]["encoder_bits"] for s in ctx.scenarios], dtype=float)
+        #: encoder counts of 1/8 joint revolution, (nsim, 3): beyond it tracking is lost
+        self.lost_bound = LOST_TRACKING_REV * 2.0 ** bits[:, None] * ctx.psi_scale
         # the 1 kHz figures are reduced a block of rows at a time, not per rollout (at a
         # 1 ms period a rollout is one row); the buffers hold up to `rows` rows
         rows = max(1, min(total, 1000))
@@ -145,36 +156,77 @@ class Metrics:
             return
         rows = slice(self._first, self._first + n)
         tool, q, u = self._buf_tool[:, :n], self._buf_q[:, :n], self._buf_u[:, :n]
-        self.tool_sq += ((tool - self.tool_grid[rows]) ** 2).sum(axis=(1, 2))
-        self.cont_sq += (((self.r_grid[rows] - q) / self.lsb[:, None]) ** 2).sum(axis=1)
-        self.effort_sq += (u**2).sum(axis=1)
-        self.saturated += (np.abs(u) >= 1.0).sum(axis=1)
+        # a failed simulation's rows since the last block are dropped (x + 0 is x exactly,
+        # so the others' sums are those of a batch without it)
+        a1, a2 = self.alive, self.alive[:, None]
+        self.tool_sq += np.where(a1, ((tool - self.tool_grid[rows]) ** 2).sum(axis=(1, 2)), 0.0)
+        self.cont_sq += np.where(
+            a2, (((self.r_grid[rows] - q) / self.lsb[:, None]) ** 2).sum(axis=1), 0.0
+        )
+        self.effort_sq += np.where(a2, (u**2).sum(axis=1), 0.0)
+        self.saturated += np.where(a2, (np.abs(u) >= 1.0).sum(axis=1), 0.0)
         self.nphys += n
+        self.nphys_sim[a1] += n
         self._fill = 0
 
     def sample(self, k: int, step: int, psi: np.ndarray, state: Mapping[str, np.ndarray]):
-        """The sample at the end of interval k (t_{k+1}); False once a simulation diverged."""
+        """The sample at the end of interval k (t_{k+1}); False once every simulation has
+        failed (a failed one is frozen out of the figures; the others run on)."""
         self.t[k] = step * self.ctx.sim.timestep
         self.ref[:, k] = self.r_grid[step]
         self.psi[:, k] = psi
         for name, v in state.items():
             self.internals.setdefault(name, np.empty_like(self.ref))[:, k] = v
         self.k = k + 1
-        if not np.isfinite(psi).all() or (
-            k % self._warn_every == 0 and self.ctx.sim.warnings().any()
-        ):
-            self.diverged = True
-        return not self.diverged
+        self._check(k, check_warnings=k % self._warn_every == 0)
+        self.valid_k[self.alive] = k + 1
+        return bool(self.alive.any())
+
+    def _check(self, k: int, check_warnings: bool) -> None:
+        """Find the simulations that failed by sample k: a non-finite reading or a MuJoCo
+        error (the sample is not theirs), a MuJoCo warning (checked every second and at
+        the end), or an error beyond 1/8 joint revolution (tracking lost; the sample is)."""
+        sim, t = self.ctx.sim, self.t[k]
+        psi = self.psi[:, k]
+        bad = ~np.isfinite(psi).all(axis=1)
+        why = {int(i): "a non-finite encoder reading" for i in np.flatnonzero(bad)}
+        for i, msg in sim.errors.items():
+            bad[i] = True
+            why.setdefault(i, f"a MuJoCo error ({msg})")
+        if check_warnings:
+            warned = sim.warnings() > 0
+            for i in np.flatnonzero(warned & ~bad):
+                why[int(i)] = "a MuJoCo warning"
+            bad |= warned
+        with np.errstate(invalid="ignore"):
+            counts = np.abs(self.ref[:, k] - psi) / self.lsb
+            lost = (counts > self.lost_bound).any(axis=1) & ~bad
+        for i in np.flatnonzero((bad | lost) & self.alive):
+            i = int(i)
+            if bad[i]:
+                self.failure[i] = (t, "diverged", why[i])
+                self.valid_k[i] = k  # sample k is not its own
+            else:
+                j = int(np.argmax(counts[i] / self.lost_bound[i]))
+                self.failure[i] = (
+                    t,
+                    "lost_tracking",
+                    f"an error of {counts[i, j]:.0f} encoder counts ({JOINTS[j]}; bound: "
+                    f"1/{round(1 / LOST_TRACKING_REV)} joint revolution, "
+                    f"{self.lost_bound[i, j]:g} counts)",
+                )
+                self.valid_k[i] = k + 1
+            self.alive[i] = False
+        self.diverged = any(f[1] == "diverged" for f in self.failure.values())
 
     def result(self, wall: float) -> RunResult:
         self._reduce()
-        if self.ctx.sim.warnings().any():
-            self.diverged = True
+        if self.k:
+            self._check(self.k - 1, check_warnings=True)  # a warning in the last second
+            self.valid_k[self.alive] = self.k
         k = self.k
         t, ref, psi = self.t[:k], self.ref[:, :k], self.psi[:, :k]
         err = (ref - psi) / self.lsb[:, :, None]
-        if not np.isfinite(err).all() or not np.isfinite(self.cont_sq).all():
-            self.diverged = True
         internals = {name: v[:, :k] for name, v in self.internals.items()}
         nsim = ref.shape[0]
         pooled = self.metrics(np.arange(nsim), err, t, wall)
@@ -196,8 +248,16 @@ class Metrics:
         ctx, scn = self.ctx, self.ctx.scenarios[int(sel[0])]
         h, nsim = ctx.sim.timestep, ctx.sim.nsim
         err = err[sel]
-        sim_time = self.nphys * h
-        nrow = max(self.nphys * len(sel), 1)
+        # a failed simulation's samples after its failure are not its own: NaN, left out
+        vk = self.valid_k[sel]
+        whole = bool(np.all(vk >= err.shape[1]))
+        if not whole:
+            err = err.copy()
+            for row, n in enumerate(vk):
+                err[row, n:] = np.nan
+        own = np.isfinite(err)
+        sim_time = (self.nphys if len(sel) > 1 else int(self.nphys_sim[sel[0]])) * h
+        nrow = max(int(self.nphys_sim[sel].sum()), 1)
         settle = scn["metrics"]["settle"]
         after = t > settle
         if after.sum() < MIN_SAMPLES:  # too few samples for a fraction to mean anything
@@ -216,7 +276,7 @@ class Metrics:
             "real_time_factor": sim_time / wall if wall > 0 else float("inf"),
             # all simulations of the batch together
             "sim_seconds_per_wall_second": sim_time * nsim / wall if wall > 0 else float("inf"),
-            "diverged": bool(self.diverged),
+            "diverged": any(self.failure.get(int(i), (0, ""))[1] == "diverged" for i in sel),
             "lost_tracking": False,
             "problems": [],
             "mujoco_warnings": int(ctx.sim.warnings()[sel].sum()),
@@ -227,7 +287,10 @@ class Metrics:
             "events": [],
         }
         for j, name in enumerate(JOINTS):
-            e = err[:, :, j]
+            e, aft = err[:, :, j], after
+            if not whole:  # the samples each simulation owns, flattened (one row)
+                e = e[own[:, :, j]][None]
+                aft = np.broadcast_to(after, own.shape[:2])[own[:, :, j]]
             ea = np.abs(e)
             m["joints"][name] = {
                 "rms_error_lsb": float(np.sqrt((e**2).mean())) if e.size else float("nan"),
@@ -236,11 +299,11 @@ class Metrics:
                 "rms_error_rad": float(np.sqrt((e**2).mean()) * m["lsb_rad"])
                 if e.size
                 else float("nan"),
-                "within_1lsb_after_settle": float((ea[:, after] <= 1.0).mean())
-                if after.any()
+                "within_1lsb_after_settle": float((ea[:, aft] <= 1.0).mean())
+                if aft.any()
                 else float("nan"),
-                "max_abs_error_lsb_after_settle": float(ea[:, after].max())
-                if after.any()
+                "max_abs_error_lsb_after_settle": float(ea[:, aft].max())
+                if aft.any()
                 else float("nan"),
                 "rms_error_continuous_lsb": float(np.sqrt(self.cont_sq[sel, j].sum() / nrow)),
                 "rms_current": float(np.sqrt(self.effort_sq[sel, j].sum() / nrow)),
@@ -248,7 +311,7 @@ class Metrics:
             }
         # 1/8 of a revolution of the joint: of the encoder, times the gear ratio if on a motor
         bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"] * ctx.psi_scale
-        worst = np.abs(err).max(axis=(0, 1)) if err.size and np.isfinite(err).all() else None
+        worst = np.abs(err).max(axis=(0, 1)) if err.size and own.all() else None
         if worst is not None and np.any(worst > bound):
             j = int(np.argmax(worst / bound))
             m["lost_tracking"] = True
@@ -257,11 +320,19 @@ class Metrics:
                 f"({JOINTS[j]}; bound: 1/{round(1 / LOST_TRACKING_REV)} joint revolution, "
                 f"{bound[j]:g} counts)"
             )
-        if m["diverged"]:
-            m["problems"].append(
-                "diverged: the simulation became unstable (NaN or a MuJoCo warning) at "
-                f"t = {self.t[max(self.k - 1, 0)]:g} s"
-            )
+        for i in sel:
+            if int(i) not in self.failure:
+                continue
+            t_f, kind, why = self.failure[int(i)]
+            who = f"simulation {int(i)}: " if len(sel) > 1 else ""
+            if kind == "lost_tracking" and not m["lost_tracking"]:
+                m["lost_tracking"] = True
+                m["problems"].append(f"{who}tracking lost at t = {t_f:g} s: {why}")
+            elif kind == "diverged":
+                m["problems"].append(
+                    f"{who}diverged: the simulation became unstable ({why}) at t = {t_f:g} s; "
+                    "its figures cover its samples before"
+                )
         mine = set(sel.tolist())
         m["problems"] += [text for i, text in ctx.sim.problems if i in mine]
         window = scn["metrics"]["window"]
@@ -273,8 +344,9 @@ class Metrics:
                 t_e = ev_i["t"]
                 times.append(t_e)
                 scales.append(ev_i["scale"])
-                before.append(err[row, (t > t_e - window) & (t <= t_e)])
-                aft.append(err[row, (t > t_e) & (t <= t_e + window)])
+                mine_t = np.arange(len(t)) < vk[row]
+                before.append(err[row, (t > t_e - window) & (t <= t_e) & mine_t])
+                aft.append(err[row, (t > t_e) & (t <= t_e + window) & mine_t])
             m["events"].append(
                 {
                     "t": ev["t"] if len(set(times)) == 1 else times,

@@ -189,6 +189,8 @@ class Episode:
         at their steps; then sample t_{k+1}. False once a simulation diverged."""
         sim, n, k, sinks = self.sim, self.n, self.k, self.sinks
         step0 = k * n
+        if not self.acc.alive.all():  # a failed simulation is driven no further
+            profile = np.where(self.acc.alive[:, None, None], profile, 0.0)
         nk = min(n, self.total - step0)
         r = self.reference() if r is None else r
         for s in sinks:
@@ -349,7 +351,11 @@ def _merge_groups(parts: list[tuple[np.ndarray, Metrics, RunResult]], nsim: int)
     warnings = np.concatenate([acc.ctx.sim.warnings() for acc in accs])[order]
     problems = [(int(ids[i]), text) for ids, acc, _ in parts for i, text in acc.ctx.sim.problems]
     sim = SimpleNamespace(
-        timestep=first.sim.timestep, nsim=nsim, warnings=lambda: warnings, problems=problems
+        timestep=first.sim.timestep,
+        nsim=nsim,
+        warnings=lambda: warnings,
+        problems=problems,
+        errors={},  # the groups' errors are in their accumulators' failures already
     )
     scenarios = [None] * nsim
     for ids, acc, _ in parts:
@@ -366,8 +372,11 @@ def _merge_groups(parts: list[tuple[np.ndarray, Metrics, RunResult]], nsim: int)
     merged.t, merged.k = longest.t, k
     merged.ref, merged.psi = join(lambda a: a.ref), join(lambda a: a.psi)
     merged.internals = {name: join(lambda a, n=name: a.internals[n]) for name in longest.internals}
-    for name in ("tool_sq", "cont_sq", "effort_sq", "saturated"):
+    for name in ("tool_sq", "cont_sq", "effort_sq", "saturated", "alive", "nphys_sim"):
         setattr(merged, name, np.concatenate([getattr(acc, name) for acc in accs])[order])
+    merged.lost_bound = np.concatenate([acc.lost_bound for acc in accs])[order]
+    merged.valid_k = np.concatenate([acc.valid_k for acc in accs])[order]
+    merged.failure = {int(ids[i]): f for ids, acc, _ in parts for i, f in acc.failure.items()}
     merged.nphys = max(acc.nphys for acc in accs)
     merged.diverged = any(acc.diverged for acc in accs)
     merged._fill = 0

@@ -138,8 +138,7 @@ def run_map(
     duration = 8.0 if quick else 12.0
     modes = _modes(scales, payloads)
     law_of = {ctrl: label for label, ctrl in LAWS}
-    # chunks of one simulation: a diverging run (a law unstable at a soft sizing) stops its
-    # whole Batch today, and must not take the others of its chunk with it
+    # a run that fails (a law unstable at a soft sizing) is frozen in its batch alone
     df = sweep(
         SCENARIO,
         controllers=[c for _, c in LAWS],
@@ -151,7 +150,6 @@ def run_map(
         overrides={"scenario.model": "rimp1000", "scenario.duration": duration},
         out=out,
         workers=workers,
-        chunk_size=1,
         progress=False,
         note=note,
     )

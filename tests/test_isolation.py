@@ -1,0 +1,68 @@
+"""One failing simulation never spoils its batch: it is frozen and marked at its own sample,
+its figures cover its own samples before, and the others run to the end with results
+bit-identical to a batch without it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rimp_arm.engine.runner import load_batch, run_scenario
+
+WALL = ("wall_time_s", "real_time_factor", "sim_seconds_per_wall_second")
+POISON_H1 = 0.1000001  # marks the law of the simulation to poison (its own controller group)
+
+
+class Poisoned:
+    """A law that commands NaN from t = 1 s on (MuJoCo warns of a bad control)."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.t = inner, 0.0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def reset(self, nsim: int) -> None:
+        self.t = 0.0
+        self.inner.reset(nsim)
+
+    def step(self, psi, ref, nstep):
+        u = self.inner.step(psi, ref, nstep)
+        self.t += nstep * 0.001
+        return np.full_like(u, np.nan) if self.t > 1.0 else u
+
+
+def _wrap(c):
+    return Poisoned(c) if np.all(np.asarray(c.values["h1"]) == POISON_H1) else c
+
+
+def _run(masses, h1s):
+    scns = load_batch(
+        "electric_painting_line",
+        {"scenario.duration": 3.0},
+        None,
+        {"plant.payload_mass": masses, "controller.h1": h1s},
+    )
+    return run_scenario(scns, wrap_controller=_wrap)
+
+
+def _no_wall(m):
+    return {k: v for k, v in m.items() if k not in WALL}
+
+
+def test_a_diverging_simulation_is_frozen_and_the_others_are_untouched():
+    both = _run([2.5, 2.0, 3.0], [0.1, POISON_H1, 0.1])
+    alone = _run([2.5, 3.0], [0.1, 0.1])
+    for i, j in ((0, 0), (2, 1)):
+        assert _no_wall(both.per_sim[i]) == _no_wall(alone.per_sim[j]), i
+        assert np.array_equal(both.psi[i], alone.psi[j])
+        assert not both.per_sim[i]["diverged"] and not both.per_sim[i]["problems"]
+    bad = both.per_sim[1]
+    assert bad["diverged"] and any("diverged" in p for p in bad["problems"]), bad["problems"]
+    assert "MuJoCo warning" in bad["problems"][0]
+    # its figures are its own samples before the failure: about 1-2 s of 3 s
+    assert 0.9 <= bad["sim_time_s"] <= 2.1, bad["sim_time_s"]
+    assert np.isfinite(bad["joints"]["waist"]["rms_error_lsb"])
+    # the pooled figures say a simulation diverged; the run went to its end for the others
+    assert both.metrics["diverged"] and both.metrics["sim_time_s"] == 3.0
+    # negative control: the poisoned law alone does fail, and the healthy one does not
+    assert not alone.metrics["diverged"]
