@@ -66,3 +66,25 @@ def test_a_diverging_simulation_is_frozen_and_the_others_are_untouched():
     assert both.metrics["diverged"] and both.metrics["sim_time_s"] == 3.0
     # negative control: the poisoned law alone does fail, and the healthy one does not
     assert not alone.metrics["diverged"]
+
+
+def test_events_keep_their_index_when_a_simulation_reorders_them():
+    """events.0 is the file's first event in every simulation of a batch, in the metrics
+    and in the sweep's columns, even when a simulation moves it past events.1 (a batch of
+    combined_fault with the payload drop at 4 s and at 8 s, after the supply drop at 7 s);
+    each simulation equals its single run."""
+    from rimp_arm.engine.runner import load_for_run
+    from rimp_arm.studies.sweep import flatten_metrics
+
+    over = {"scenario.duration": 9.0}
+    res = run_scenario(load_batch("combined_fault", over, None, {"events.0.t": [4.0, 8.0]}))
+    for i, t0 in enumerate((4.0, 8.0)):
+        ev = res.per_sim[i]["events"]
+        assert [e["type"] for e in ev] == ["payload_drop", "supply_pressure"], i
+        assert ev[0]["t"] == t0 and ev[1]["t"] == 7.0
+        one = run_scenario(load_for_run("combined_fault", {**over, "events.0.t": t0}, None))
+        assert _no_wall(res.per_sim[i]) == _no_wall(one.metrics), i
+        cols = flatten_metrics(res.per_sim[i])
+        assert cols["events.0.type"] == "payload_drop" and cols["events.0.t"] == t0
+    # the pooled event entry lists each simulation's time of the same event
+    assert res.metrics["events"][0]["t"] == [4.0, 8.0]

@@ -252,7 +252,7 @@ def _check_first_pickup(scn: Scenario, model: Any, reference: refmod.Reference) 
     from rimp_arm.model import payload_offset
     from rimp_arm.sim import GRIP_DISTANCE_M
 
-    for i, ev in enumerate(scn["events"]):
+    for i, ev in sorted(enumerate(scn["events"]), key=lambda p: p[1]["t"]):
         if ev["type"] == "payload_drop":
             return  # the payload was on the flange again before: nothing to predict
         if ev["type"] != "payload_pickup":

@@ -338,8 +338,9 @@ def flatten_metrics(m: Mapping[str, Any]) -> dict[str, Any]:
     """A simulation's metrics dict (`RunResult.per_sim[i]`) as flat columns:
     top-level scalars by name (`tool_path_rms_mm`, `diverged`, ...), `joints.<joint>.<metric>`,
     `events.<i>.<t|type|scale>` and `events.<i>.<before|after>.n` /
-    `events.<i>.<before|after>.<metric>.<joint>` (i: the events in time order, as in
-    `rimp-arm run --metrics`); None -> NaN. `controller` and `nsim` (1) are left out."""
+    `events.<i>.<before|after>.<metric>.<joint>` (i: the event's index in the scenario
+    file, as `--set events.<i>.t` names it, whatever the times); None -> NaN.
+    `controller` and `nsim` (1) are left out."""
     out: dict[str, Any] = {}
     for k, v in m.items():
         if k in ("joints", "events", "controller", "nsim", "pooled", "per_sim"):
@@ -394,8 +395,8 @@ def _rows_frame(chunk: Chunk, rows: list[dict[str, Any]], keys, points, samples,
     for i, row in zip(chunk.points, rows, strict=True):
         lead = {"controller": chunk.controller, "seed": seed, "point": i, "sample": samples[i]}
         swept = {k: points[i][k] for k in keys}
-        # a swept key's column holds the value set (the metrics' events.i.t is the same
-        # value unless the sweep reorders events, see flatten_metrics)
+        # a swept key's column holds the value set (the metrics' events.i.t is the same:
+        # events keep their index in the file)
         out.append({**lead, **swept, **{k: v for k, v in row.items() if k not in swept}})
     return pd.DataFrame(out)
 
