@@ -196,3 +196,13 @@ def test_identify_takes_set(tmp_path):
         cwd=tmp_path,
     )
     assert p.returncode == 2 and "torque-driven" in p.stderr and "rimp1000" in p.stderr
+
+
+def test_a_pose_beyond_the_valves_says_units_and_what_would_hold_it():
+    """A payload the valves cannot hold is refused with the force asked and given (with
+    units), the supply that would hold it and the relief limit."""
+    with pytest.raises(ValueError) as e:
+        load_model("rimp1000", payload_mass=400.0, sizing=Sizing(actuator_scale=0.05))
+    msg = str(e.value)
+    assert "valve 'shoulder'" in msg and " N, and at 14 MPa" in msg and "at most" in msg
+    assert "relief setting 16.1 MPa" in msg and "lighter payload" in msg
