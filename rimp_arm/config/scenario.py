@@ -530,7 +530,7 @@ def validate(
             )
         _check_multiple(where, f"{label}.t", ev["t"], timestep, allow_zero=True)
         PLANTS[data["scenario"]["model"]].check_event(ev, label, data, where)
-        out_events.append({"scale": None, **ev})
+        out_events.append(dict(ev))  # t, type and the event type's own keys
     # the file's order: events.N is the same event in --set, in a batch whose simulations
     # move it, in the metrics and in sweep columns, whatever the times (the schedule sorts)
     data["events"] = out_events

@@ -338,20 +338,24 @@ class Metrics:
         window = scn["metrics"]["window"]
         for e, ev in enumerate(scn["events"]):
             # each simulation's window around its own event time (they may differ)
-            before, aft, times, scales = [], [], [], []
+            before, aft = [], []
+            # the event's keys (t and its type's own, e.g. a supply step's scale): one value
+            # when every simulation has it, else each simulation's
+            given: dict[str, list] = {k: [] for k in ev if k != "type"}
             for row, i in enumerate(sel):
                 ev_i = ctx.scenarios[int(i)]["events"][e]
                 t_e = ev_i["t"]
-                times.append(t_e)
-                scales.append(ev_i["scale"])
+                for k in given:
+                    given[k].append(ev_i[k])
                 mine_t = np.arange(len(t)) < vk[row]
                 before.append(err[row, (t > t_e - window) & (t <= t_e) & mine_t])
                 aft.append(err[row, (t > t_e) & (t <= t_e + window) & mine_t])
+            keys = {k: v[0] if len(set(map(repr, v))) == 1 else v for k, v in given.items()}
             m["events"].append(
                 {
-                    "t": ev["t"] if len(set(times)) == 1 else times,
+                    "t": keys.pop("t"),
                     "type": ev["type"],
-                    "scale": ev["scale"] if len(set(scales)) == 1 else scales,
+                    **keys,
                     "before": _window_stats(np.concatenate(before)[None]),
                     "after": _window_stats(np.concatenate(aft)[None]),
                 }
@@ -394,9 +398,10 @@ def format_table(m: Mapping[str, Any]) -> str:
             f"{j['rms_error_rad'] * 1e3:8.3f} {j['rms_error_continuous_lsb']:9.2f}"
         )
     for ev in m["events"]:
-        scale = ev["scale"] if isinstance(ev["scale"], list) else [ev["scale"]]
-        label = ev["type"] + (
-            " x" + "/".join(f"{x:g}" for x in scale) if scale[0] is not None else ""
+        own = {k: v for k, v in ev.items() if k not in ("t", "type", "before", "after")}
+        label = ev["type"] + "".join(
+            f" {k}=" + "/".join(f"{x:g}" for x in (v if isinstance(v, list) else [v]))
+            for k, v in own.items()
         )
         for when in ("before", "after"):
             w = ev[when]

@@ -337,7 +337,8 @@ def _value(v: Any) -> Any:
 def flatten_metrics(m: Mapping[str, Any]) -> dict[str, Any]:
     """A simulation's metrics dict (`RunResult.per_sim[i]`) as flat columns:
     top-level scalars by name (`tool_path_rms_mm`, `diverged`, ...), `joints.<joint>.<metric>`,
-    `events.<i>.<t|type|scale>` and `events.<i>.<before|after>.n` /
+    `events.<i>.<t|type|key>` (the event type's own keys, e.g. a supply step's scale),
+    `events.<i>.<before|after>.n` /
     `events.<i>.<before|after>.<metric>.<joint>` (i: the event's index in the scenario
     file, as `--set events.<i>.t` names it, whatever the times); None -> NaN.
     `controller` and `nsim` (1) are left out."""
@@ -352,8 +353,9 @@ def flatten_metrics(m: Mapping[str, Any]) -> dict[str, Any]:
         for k, v in d.items():
             out[f"joints.{joint}.{k}"] = _value(v)
     for i, ev in enumerate(m["events"]):
-        for k in ("t", "type", "scale"):
-            out[f"events.{i}.{k}"] = _value(ev[k])
+        for k, v in ev.items():  # t, type and the event type's own keys (as given)
+            if k not in ("before", "after"):
+                out[f"events.{i}.{k}"] = _value(v)
         for when in ("before", "after"):
             w = ev[when]
             out[f"events.{i}.{when}.n"] = w.get("n", 0)
