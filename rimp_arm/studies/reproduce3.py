@@ -94,13 +94,8 @@ def _f3(v, f=".0f") -> str:
     return " / ".join("n/a" if x != x else format(x, f) for x in v)
 
 
-def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[str, Any]:
-    """Run the section-3 experiments; returns {lines (report markdown), claims, figures
-    (name -> data for plots), results}."""
-    claims: list[dict[str, Any]] = []
-    results: dict[str, Any] = {}
-
-    # (a) J constant: the waist alone moves; (21) with an SPR h and with a non-SPR h
+def _claims_a() -> tuple[list[dict[str, Any]], dict[str, RunResult]]:
+    """(a): J constant, the waist alone moving; (21) with an SPR h and with a non-SPR h."""
     spr = _run("electric_waist_swing", "mrac_spr", {})
     bad = _run("electric_waist_swing", "mrac_spr", NON_SPR)
     early, late = (1.0, 3.0), (4.0, 6.0)
@@ -114,48 +109,33 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
     )
     # "xi -> 0": the late error at most half the early one
     decays = {k: bool(la[k] <= 0.5 * ea[k]) for k in ("spr", "bad")}
-    claims.append(
-        {
-            "claim": "(a1) with J constant (the waist alone moving), (21) with an SPR h drives "
-            "xi -> 0",
-            "holds": decays["spr"],
-            "evidence": spr_note
-            + (
-                ""
-                if decays["spr"]
-                else ". The error stays small and bounded but does not decay: the waist's "
-                "Coulomb friction (0.46 of the peak torque, model README) is outside model (4)"
-            )
-            + ". On model (4) itself (no friction, no gravity) it decays by a factor of about "
-            "45 in 20 s (tests/test_mrac.py)",
-        }
-    )
-    claims.append(
-        {
-            "claim": "(a2) with a non-SPR h, (21) does not drive xi -> 0",
-            "holds": bool(diverged_bad or not decays["bad"]),
-            "evidence": f"h = [50, 0.1] (h0/h1 = 500 > b/a = 40, allow_non_spr): waist RMS e "
-            f"{ea['bad']:.1f} -> {la['bad']:.1f} LSB over the same windows, K_p(end) = "
-            f"{bad.internals['kp'][0, -1, 0]:.3g}"
-            + (", tracking lost or diverged" if diverged_bad else "")
-            + f"; {spr_note}",
-        }
-    )
-    results["a"] = {"spr": spr.metrics, "non_spr": bad.metrics}
-    echo("  section 3 (a) done")
+    a1 = {
+        "claim": "(a1) with J constant (the waist alone moving), (21) with an SPR h drives xi -> 0",
+        "holds": decays["spr"],
+        "evidence": spr_note
+        + (
+            ""
+            if decays["spr"]
+            else ". The error stays small and bounded but does not decay: the waist's "
+            "Coulomb friction (0.46 of the peak torque, model README) is outside model (4)"
+        )
+        + ". On model (4) itself (no friction, no gravity) it decays by a factor of about "
+        "45 in 20 s (tests/test_mrac.py)",
+    }
+    a2 = {
+        "claim": "(a2) with a non-SPR h, (21) does not drive xi -> 0",
+        "holds": bool(diverged_bad or not decays["bad"]),
+        "evidence": f"h = [50, 0.1] (h0/h1 = 500 > b/a = 40, allow_non_spr): waist RMS e "
+        f"{ea['bad']:.1f} -> {la['bad']:.1f} LSB over the same windows, K_p(end) = "
+        f"{bad.internals['kp'][0, -1, 0]:.3g}"
+        + (", tracking lost or diverged" if diverged_bad else "")
+        + f"; {spr_note}",
+    }
+    return [a1, a2], {"SPR h": spr, "non-SPR h": bad}
 
-    # (c) every law along the fast paths (b uses the pick-up runs)
-    keep = ("painting line", "pick-up 4 kg") if quick else tuple(PATHS3)
-    paths = {k: v for k, v in PATHS3.items() if k in keep}
-    runs: dict[str, dict[str, RunResult]] = {}
-    for cond, scn in paths.items():
-        runs[cond] = {}
-        for label, law, params in LAWS3:
-            runs[cond][label] = _run(scn, law, params)
-        echo(f"  section 3 {cond} done")
 
-    # (b) sudden heavy pick-up: recovery of model following, (12)-(13) against (16)+(19)
-    pick = runs["pick-up 4 kg"]
+def _claim_b(pick: dict[str, RunResult]) -> dict[str, Any]:
+    """(b): after a sudden heavy pick-up, (12)-(13) against (16)+(19)."""
     t_pick = next(e["t"] for e in load_for_run(PATHS3["pick-up 4 kg"], {}, None)["events"])
     rec: dict[str, np.ndarray] = {}
     for label in ("(12)-(13) Dubowsky", "(16)+(19) sensitivity", "(6) fixed gains"):
@@ -171,21 +151,22 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         if fm["diverged"] or fm["lost_tracking"]
         else f"RMS e {_f3(_rms(model_error(fast)[_window(fast, t_pick, t_pick + 1.0)]), '.1f')} LSB"
     )
-    claims.append(
-        {
-            "claim": "(b) after a sudden heavy pick-up, (12)-(13) (sensitivities blind to "
-            "psi) recovers tracking of the reference model more slowly than (16)+(19) (a larger "
-            "model-following error over the second after the grip, on most joints)",
-            "holds": len(worse) >= 2,
-            "evidence": "RMS e in the 1 s after the 4 kg grip (waist / shoulder / elbow): "
-            f"(12)-(13) {_f3(dub, '.1f')}; (16)+(19) {_f3(sens, '.1f')}; fixed (6) "
-            f"{_f3(rec['(6) fixed gains'], '.1f')} LSB; (12)-(13) worse on "
-            f"{len(worse)} of 3 joints. (12)-(13) adapts little at its default q0 = 0.003; "
-            f"with q0 = 0.03, q1 = 0.003: {fast_note}",
-        }
-    )
+    return {
+        "claim": "(b) after a sudden heavy pick-up, (12)-(13) (sensitivities blind to "
+        "psi) recovers tracking of the reference model more slowly than (16)+(19) (a larger "
+        "model-following error over the second after the grip, on most joints)",
+        "holds": len(worse) >= 2,
+        "evidence": "RMS e in the 1 s after the 4 kg grip (waist / shoulder / elbow): "
+        f"(12)-(13) {_f3(dub, '.1f')}; (16)+(19) {_f3(sens, '.1f')}; fixed (6) "
+        f"{_f3(rec['(6) fixed gains'], '.1f')} LSB; (12)-(13) worse on "
+        f"{len(worse)} of 3 joints. (12)-(13) adapts little at its default q0 = 0.003; "
+        f"with q0 = 0.03, q1 = 0.003: {fast_note}",
+    }
 
-    # (c) J(t) varying: adaptive laws against fixed (6) and computed torque
+
+def _claims_c(runs: dict[str, dict[str, RunResult]]):
+    """(c) and (c'): J(t) varying, adaptive laws against fixed (6) and computed torque;
+    returns (claims, the results table's rows, the joints x paths count per law)."""
     table = []
     better, total = {}, {}
     for cond, by_law in runs.items():
@@ -207,69 +188,71 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
                 total[label] = total.get(label, 0) + 3
     ct_tool = np.mean([_tool(by["computed torque"]) for by in runs.values()])
     best = {label: np.mean([_tool(by[label]) for by in runs.values()]) for label in better}
-    claims.append(
-        {
-            "claim": "(c) along fast paths with J(t) varying, the adaptive laws follow the "
-            "reference model better than law (6) with fixed gains",
-            "holds": all(better[k] > total[k] / 2 for k in better),
-            "evidence": "joints x paths where RMS e beats fixed (6): "
-            + "; ".join(f"{k} {better[k]}/{total[k]}" for k in better)
-            + " (the integral law follows its own model, (7) with integral action)",
-        }
-    )
-    claims.append(
-        {
-            "claim": "(c') a decentralised adaptive law tracks the path as well as the "
-            "centralised computed torque with the nominal model (tool-path RMS within 25%)",
-            "holds": bool(min(best.values()) <= 1.25 * ct_tool),
-            "evidence": f"mean tool path RMS: computed torque {ct_tool:.2f} mm; "
-            + "; ".join(f"{k} {v:.2f} mm" for k, v in best.items()),
-        }
+    c = {
+        "claim": "(c) along fast paths with J(t) varying, the adaptive laws follow the "
+        "reference model better than law (6) with fixed gains",
+        "holds": all(better[k] > total[k] / 2 for k in better),
+        "evidence": "joints x paths where RMS e beats fixed (6): "
+        + "; ".join(f"{k} {better[k]}/{total[k]}" for k in better)
+        + " (the integral law follows its own model, (7) with integral action)",
+    }
+    c2 = {
+        "claim": "(c') a decentralised adaptive law tracks the path as well as the "
+        "centralised computed torque with the nominal model (tool-path RMS within 25%)",
+        "holds": bool(min(best.values()) <= 1.25 * ct_tool),
+        "evidence": f"mean tool path RMS: computed torque {ct_tool:.2f} mm; "
+        + "; ".join(f"{k} {v:.2f} mm" for k, v in best.items()),
+    }
+    return [c, c2], table, better
+
+
+def _brief(r: RunResult) -> str:
+    m = r.metrics
+    flag = " (tracking lost or diverged)" if m["diverged"] or m["lost_tracking"] else ""
+    return (
+        f"RMS r - psi {_f3([m['joints'][j]['rms_error_lsb'] for j in JOINTS])} LSB, "
+        f"tool {m['tool_path_rms_mm']:.1f} mm{flag}"
     )
 
-    # (d) each plant its own laws
-    # each law at the period it was made for, with its own default parameters
+
+def _claims_d(runs: dict[str, dict[str, RunResult]], model4_laws) -> tuple[list, dict]:
+    """(d): each plant its own laws, each law at the period it was made for, with its own
+    default parameters."""
     hyd4 = _run("painting_line", "mrac_spr", {}, period=physics_timestep("rimp1000"))
     ele4 = _run("electric_painting_line", "sampled_proportional", {}, period=0.05)
     sec4 = _run("painting_line", "sampled_proportional", {})
     ele3 = runs["painting line"]["(21) SPR"]
-    model4 = {k: _tool(runs["painting line"][k]) for k in better}  # the model-(4) laws
+    model4 = {k: _tool(runs["painting line"][k]) for k in model4_laws}
     best_label = min(model4, key=model4.get)
     best_ele = model4[best_label]
+    d1 = {
+        "claim": "(d1) a model-(4) law does worse on the hydraulic arm than the section-4 "
+        "law made for it",
+        "holds": bool(_tool(hyd4) > _tool(sec4)),
+        "evidence": f"hydraulic painting_line: (ii) at 50 ms {_brief(sec4)}; (21) at 1 ms, "
+        f"its own defaults, {_brief(hyd4)}. (21) treats u as a torque (model (4)); the "
+        "valve current sets a velocity (model (5)), and (21) follows its reference model "
+        "(7), which lags r by about b dr/dt by design",
+    }
+    d2 = {
+        "claim": "(d2) a section-4 law does worse on the electric arm than the model-(4) "
+        "laws made for it",
+        "holds": bool(_tool(ele4) > best_ele),
+        "evidence": f"electric_painting_line: (ii) at 50 ms, its own defaults, "
+        f"{_brief(ele4)}; the best model-(4) law, {best_label}, tool {best_ele:.1f} mm; "
+        f"(21) {_brief(ele3)}. Law (24) treats u as a velocity command (model (5)); on the "
+        "current-driven arm u is a torque, held for 50 ms",
+    }
+    results = {
+        "hydraulic_mrac_spr": hyd4.metrics,
+        "electric_sampled_proportional": ele4.metrics,
+    }
+    return [d1, d2], results
 
-    def brief(r: RunResult) -> str:
-        m = r.metrics
-        flag = " (tracking lost or diverged)" if m["diverged"] or m["lost_tracking"] else ""
-        return (
-            f"RMS r - psi {_f3([m['joints'][j]['rms_error_lsb'] for j in JOINTS])} LSB, "
-            f"tool {m['tool_path_rms_mm']:.1f} mm{flag}"
-        )
 
-    claims.append(
-        {
-            "claim": "(d1) a model-(4) law does worse on the hydraulic arm than the section-4 "
-            "law made for it",
-            "holds": bool(_tool(hyd4) > _tool(sec4)),
-            "evidence": f"hydraulic painting_line: (ii) at 50 ms {brief(sec4)}; (21) at 1 ms, "
-            f"its own defaults, {brief(hyd4)}. (21) treats u as a torque (model (4)); the "
-            "valve current sets a velocity (model (5)), and (21) follows its reference model "
-            "(7), which lags r by about b dr/dt by design",
-        }
-    )
-    claims.append(
-        {
-            "claim": "(d2) a section-4 law does worse on the electric arm than the model-(4) "
-            "laws made for it",
-            "holds": bool(_tool(ele4) > best_ele),
-            "evidence": f"electric_painting_line: (ii) at 50 ms, its own defaults, "
-            f"{brief(ele4)}; the best model-(4) law, {best_label}, tool {best_ele:.1f} mm; "
-            f"(21) {brief(ele3)}. Law (24) treats u as a velocity command (model (5)); on the "
-            "current-driven arm u is a torque, held for 50 ms",
-        }
-    )
-    echo("  section 3 (d) done")
-
-    lines = [
+def _lines3(claims: list[dict[str, Any]], table: list[str]) -> list[str]:
+    """The report's section 3."""
+    return [
         "## Section 3: model-reference laws on the d-c motor arm",
         "",
         "Plant: `models/electric_arm` (PUMA 560 joints 1-3, d-c motors in current mode, "
@@ -281,9 +264,7 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         "",
         "### Claims",
         "",
-    ]
-    lines += claim_lines(claims)
-    lines += [
+        *claim_lines(claims),
         "",
         "### Results",
         "",
@@ -293,18 +274,38 @@ def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[s
         *table,
         "",
     ]
+
+
+def section3(quick: bool = False, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the section-3 experiments and judge them; returns {lines (report markdown),
+    claims, results, plot_runs}."""
+    claims, runs_a = _claims_a()
+    results: dict[str, Any] = {
+        "a": {"spr": runs_a["SPR h"].metrics, "non_spr": runs_a["non-SPR h"].metrics}
+    }
+    echo("  section 3 (a) done")
+    # (c) every law along the fast paths (b uses the pick-up runs)
+    keep = ("painting line", "pick-up 4 kg") if quick else tuple(PATHS3)
+    runs: dict[str, dict[str, RunResult]] = {}
+    for cond, scn in PATHS3.items():
+        if cond in keep:
+            runs[cond] = {label: _run(scn, law, params) for label, law, params in LAWS3}
+            echo(f"  section 3 {cond} done")
+    claims.append(_claim_b(runs["pick-up 4 kg"]))
+    claims_c, table, better = _claims_c(runs)
+    claims += claims_c
+    claims_d, results_d = _claims_d(runs, better)
+    claims += claims_d
+    echo("  section 3 (d) done")
     results["c"] = {
         cond: {label: r.metrics for label, r in by.items()} for cond, by in runs.items()
     }
-    results["d"] = {
-        "hydraulic_mrac_spr": hyd4.metrics,
-        "electric_sampled_proportional": ele4.metrics,
-    }
+    results["d"] = results_d
     return {
-        "lines": lines,
+        "lines": _lines3(claims, table),
         "claims": claims,
         "results": results,
-        "plot_runs": {"a": {"SPR h": spr, "non-SPR h": bad}, "pick": pick},
+        "plot_runs": {"a": runs_a, "pick": runs["pick-up 4 kg"]},
     }
 
 
