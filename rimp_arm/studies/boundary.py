@@ -137,7 +137,6 @@ def run_map(
     payloads = (RATED_PAYLOAD["rimp1000"],) if quick else (EMPTY_KG, RATED_PAYLOAD["rimp1000"])
     duration = 8.0 if quick else 12.0
     modes = _modes(scales, payloads)
-    law_of = {ctrl: label for label, ctrl in LAWS}
     # a run that fails (a law unstable at a soft sizing) is frozen in its batch alone
     df = sweep(
         SCENARIO,
@@ -153,37 +152,41 @@ def run_map(
         progress=False,
         note=note,
     )
-    cells = []
-    for row in df.to_dict("records"):
-        s, kg, per = (
-            row["plant.actuator_scale"],
-            row["plant.payload_mass"],
-            row["controller.period"],
-        )
-        within = [row[f"joints.{j}.within_1lsb_after_settle"] for j in JOINTS]
-        bad = bool(row["diverged"]) or bool(row["lost_tracking"]) or not np.all(np.isfinite(within))
-        worst = 0.0 if bad else float(min(within))
-        low, high, h = modes[(s, kg)]
-        cells.append(
-            {
-                "law": law_of[row["controller"]],
-                "actuator_scale": float(s),
-                "payload_kg": float(kg),
-                "period_s": float(per),
-                "nyquist_hz": 0.5 / float(per),
-                "lowest_mode_hz": low,
-                "highest_mode_hz": high,
-                "omega_h": 2 * np.pi * high * h,
-                "resolved": 2 * np.pi * high * h <= RESOLVED_OMEGA_H,
-                "worst_within_1lsb": worst,
-                "within_1lsb": [float(x) for x in within],
-                "failed": bad,
-                "meets": worst >= VERY_RARELY,
-            }
-        )
-    verdicts = {}
-    for label, _ in LAWS:
-        verdicts[label] = {
+    cells = [_cell(row, modes) for row in df.to_dict("records")]
+    return BoundaryMap(cells, judge_map(cells, periods), quick, duration)
+
+
+def _cell(row: dict[str, Any], modes: dict) -> dict[str, Any]:
+    """One cell of the map from a sweep row: its law, sizing, period, payload, modes and
+    worst-joint within-1-LSB (0 for a run that failed)."""
+    law_of = {ctrl: label for label, ctrl in LAWS}
+    s, kg, per = row["plant.actuator_scale"], row["plant.payload_mass"], row["controller.period"]
+    within = [row[f"joints.{j}.within_1lsb_after_settle"] for j in JOINTS]
+    bad = bool(row["diverged"]) or bool(row["lost_tracking"]) or not np.all(np.isfinite(within))
+    worst = 0.0 if bad else float(min(within))
+    low, high, h = modes[(s, kg)]
+    return {
+        "law": law_of[row["controller"]],
+        "actuator_scale": float(s),
+        "payload_kg": float(kg),
+        "period_s": float(per),
+        "nyquist_hz": 0.5 / float(per),
+        "lowest_mode_hz": low,
+        "highest_mode_hz": high,
+        "omega_h": 2 * np.pi * high * h,
+        "resolved": 2 * np.pi * high * h <= RESOLVED_OMEGA_H,
+        "worst_within_1lsb": worst,
+        "within_1lsb": [float(x) for x in within],
+        "failed": bad,
+        "meets": worst >= VERY_RARELY,
+    }
+
+
+def judge_map(cells: Sequence[dict[str, Any]], periods: Sequence[float]) -> dict[str, dict]:
+    """Per law: the Nyquist hypothesis and its 4 f_N control, the boundary mode and the
+    share of cells at or above f_N that meet the claim, per period."""
+    return {
+        label: {
             "nyquist": judge_nyquist(cells, label),
             "control_4x": judge_nyquist(cells, label, factor=4.0),
             "boundary_hz": {
@@ -193,7 +196,8 @@ def run_map(
                 f"{1e3 * p:g} ms": _share(cells, label, p) for p in periods
             },
         }
-    return BoundaryMap(cells, verdicts, quick, duration)
+        for label, _ in LAWS
+    }
 
 
 def _share(cells: Sequence[dict[str, Any]], law: str, period: float) -> list[int]:
@@ -346,13 +350,21 @@ def report_lines(bm: BoundaryMap, plot: str | None = None) -> list[str]:
     lines += ["", *statement(bm), ""]
     if plot:
         lines += [f"![{plot}]({plot})", ""]
-    lines += [
+    return lines + _cell_table(bm) + [""]
+
+
+def _cell_table(bm: BoundaryMap) -> list[str]:
+    """Worst joint within 1 LSB per law, period and payload (rows) over the sizings."""
+    scales = sorted({c["actuator_scale"] for c in bm.cells})
+    periods = sorted({c["period_s"] for c in bm.cells})
+    payloads = sorted({c["payload_kg"] for c in bm.cells})
+    lines = [
         "Worst joint within 1 LSB after settle (%), per law, period and payload, over the "
         "sizings (column: actuator_scale; in brackets the lowest mode in Hz):",
         "",
+        "| law | period | payload | " + " | ".join(f"{s:g}" for s in scales) + " |",
+        "|" + "---|" * (3 + len(scales)),
     ]
-    head = "| law | period | payload | " + " | ".join(f"{s:g}" for s in scales) + " |"
-    lines += [head, "|" + "---|" * (3 + len(scales))]
     for label, _ in LAWS:
         for p in periods:
             for kg in payloads:
@@ -361,24 +373,22 @@ def report_lines(bm: BoundaryMap, plot: str | None = None) -> list[str]:
                     for c in bm.cells
                     if c["law"] == label and c["period_s"] == p and c["payload_kg"] == kg
                 }
-                cells = []
-                for sc in scales:
-                    c = row.get(sc)
-                    if c is None:
-                        cells.append("-")
-                        continue
-                    mark = "*" if c["meets"] else ""
-                    mark += "" if c["resolved"] else " x"
-                    f = c["lowest_mode_hz"]
-                    cells.append(f"{100 * c['worst_within_1lsb']:.0f}{mark} ({f:.0f})")
+                cells = [_cell_text(row.get(sc)) for sc in scales]
                 lines.append(
                     f"| {label} | {1e3 * p:g} ms | {_who(kg)} | " + " | ".join(cells) + " |"
                 )
-    lines += [
+    return [
+        *lines,
         "",
         "`*`: meets the claim (at least 95%); `x`: not resolved by the physics step.",
     ]
-    return lines + [""]
+
+
+def _cell_text(c: dict[str, Any] | None) -> str:
+    if c is None:
+        return "-"
+    mark = ("*" if c["meets"] else "") + ("" if c["resolved"] else " x")
+    return f"{100 * c['worst_within_1lsb']:.0f}{mark} ({c['lowest_mode_hz']:.0f})"
 
 
 def statement(bm: BoundaryMap) -> list[str]:

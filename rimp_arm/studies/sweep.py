@@ -478,27 +478,11 @@ def sweep(
     KeyboardInterrupt: the workers stop, finished chunks are in DIR/results.parquet, then it
     is raised; `resume=True` reruns only the chunks without a part file."""
     import rimp_arm.model  # noqa: F401  (builds the plugin once here, before workers import it)
-    from rimp_arm.studies.cluster import close as close_cluster
-    from rimp_arm.studies.cluster import connect as connect_cluster
 
-    if isinstance(controllers, str):
-        controllers = [controllers]
-    ctrls: list[str | None] = list(dict.fromkeys(controllers)) if controllers else [None]
-    rand = {k: _as_distribution(k, v) for k, v in (random or {}).items()}
-    for key in [*(grid or {}), *rand]:
-        if key in _NOT_SWEPT:
-            raise _error(f"{key}: cannot be swept; {_NOT_SWEPT[key]}")
-    for key, values in (grid or {}).items():
-        if isinstance(values, str | bytes) or not len(values):
-            raise _error(f"grid {key}: must be a non-empty list of values")
-    from rimp_arm.config.scenario import model_name
-    from rimp_arm.model import physics_timestep
-
-    # drawn times go onto the physics grid of the scenario's model
-    step = physics_timestep(model_name(scenario, overrides))
-    keys, points, sample_idx = sweep_points(dict(grid or {}), rand, samples, seed, step)
+    ctrls, keys, points, sample_idx = _points(
+        scenario, controllers, grid, random, samples, seed, overrides
+    )
     chunks = plan(scenario, ctrls, keys, points, dict(overrides or {}), chunk_size, seed, note)
-
     tmpdir = None
     if out is None:
         tmpdir = tempfile.TemporaryDirectory(prefix="rimp-sweep-")
@@ -518,16 +502,8 @@ def sweep(
     interrupted = False
     try:
         if todo:
-            conn = None
-            try:
-                conn = connect_cluster(scheduler, workers)
-                _run_all(conn[0], todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
-            except KeyboardInterrupt:
-                interrupted = True
-            finally:
-                bar.close()
-                if conn is not None:
-                    interrupted |= close_cluster(*conn)
+            run = (todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
+            interrupted = _on_cluster(scheduler, workers, run, bar)
         df = _merge(out, chunks, parts)
         if tmpdir is None:
             _atomic(out / "failed.json", lambda p: Path(p).write_text(_json(failed) + "\n"))
@@ -542,6 +518,44 @@ def sweep(
     finally:
         if tmpdir is not None:
             tmpdir.cleanup()
+
+
+def _points(scenario, controllers, grid, random, samples, seed, overrides):
+    """The laws and the sweep points, checked: (controllers, keys, points, sample index)."""
+    from rimp_arm.config.scenario import model_name
+    from rimp_arm.model import physics_timestep
+
+    if isinstance(controllers, str):
+        controllers = [controllers]
+    ctrls: list[str | None] = list(dict.fromkeys(controllers)) if controllers else [None]
+    rand = {k: _as_distribution(k, v) for k, v in (random or {}).items()}
+    for key in [*(grid or {}), *rand]:
+        if key in _NOT_SWEPT:
+            raise _error(f"{key}: cannot be swept; {_NOT_SWEPT[key]}")
+    for key, values in (grid or {}).items():
+        if isinstance(values, str | bytes) or not len(values):
+            raise _error(f"grid {key}: must be a non-empty list of values")
+    # drawn times go onto the physics grid of the scenario's model
+    step = physics_timestep(model_name(scenario, overrides))
+    return (ctrls, *sweep_points(dict(grid or {}), rand, samples, seed, step))
+
+
+def _on_cluster(scheduler, workers, run, bar) -> bool:
+    """Run the chunks of `run` (the arguments of _run_all) on the cluster; True if
+    interrupted (the workers are stopped either way)."""
+    from rimp_arm.studies.cluster import close, connect
+
+    conn, interrupted = None, False
+    try:
+        conn = connect(scheduler, workers)
+        _run_all(conn[0], *run)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+        if conn is not None:
+            interrupted |= close(*conn)
+    return interrupted
 
 
 def _run_all(client, todo, parts, keys, points, sample_idx, seed, retries, bar, failed):
