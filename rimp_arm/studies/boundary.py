@@ -282,13 +282,14 @@ def _who(kg: float) -> str:
     return "empty" if kg < 1 else f"{kg:g} kg"
 
 
-def report_lines(bm: BoundaryMap, plot: str | None = None) -> list[str]:
-    """The report's section: the method, the verdicts, the table of cells."""
+def _method_lines(bm: BoundaryMap) -> list[str]:
+    """What was run, what meeting the claim means, which cells are left out and why."""
     scales = sorted({c["actuator_scale"] for c in bm.cells})
     periods = sorted({c["period_s"] for c in bm.cells})
     payloads = sorted({c["payload_kg"] for c in bm.cells})
     unresolved = [c for c in bm.cells if not c["resolved"]]
-    lines = [
+    which = sorted({f"scale {c['actuator_scale']:g} {_who(c['payload_kg'])}" for c in unresolved})
+    return [
         "## Where the sampled laws hold (beyond the paper)",
         "",
         f"`{SCENARIO}` ({bm.duration_s:g} s) on `rimp1000` re-sized by `plant.actuator_scale` "
@@ -306,19 +307,16 @@ def report_lines(bm: BoundaryMap, plot: str | None = None) -> list[str]:
         f"(omega_max h > {RESOLVED_OMEGA_H:g}; the step acts like a symplectic Euler step of "
         "the oil spring, stable below 2) are marked `x` and left out of the verdicts: "
         f"{len(unresolved)} of {len(bm.cells)} cells"
-        + (
-            " ("
-            + ", ".join(
-                sorted(
-                    {f"scale {c['actuator_scale']:g} {_who(c['payload_kg'])}" for c in unresolved}
-                )
-            )
-            + ")"
-            if unresolved
-            else ""
-        )
+        + (" (" + ", ".join(which) + ")" if unresolved else "")
         + ". This is a limit of the testbed at 1 kHz, not of the laws.",
         "",
+    ]
+
+
+def report_lines(bm: BoundaryMap, plot: str | None = None) -> list[str]:
+    """The report's section: the method, the verdicts, the table of cells."""
+    lines = [
+        *_method_lines(bm),
         "Hypothesis (an independent review's fit): a law meets the 1-LSB claim only when the "
         "lowest mode is at or above the sampling Nyquist frequency f_N = 1/(2T). Refuted by "
         "a cell meeting the claim below f_N. Negative control: the same test at 4 f_N, which "

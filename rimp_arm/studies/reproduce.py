@@ -210,6 +210,55 @@ def _plots(out: Path, runs: Mapping[str, Mapping[str, RunResult]], events) -> li
     return files
 
 
+class _Excited(Controller):
+    """Open loop u = K_p0 dr/dt (the wrapped law's nominal gains, psi unused) plus a random
+    excitation of +-`excitation` held 50-150 steps, independent per joint, from `rng`."""
+
+    name = "open_loop+excitation"
+
+    def __init__(self, inner: Controller, excitation: float, rng: np.random.Generator) -> None:
+        self.inner, self.excitation, self.rng = inner, excitation, rng
+        self.period, self.njoint, self.lsb = inner.period, inner.njoint, inner.lsb
+        self.preview = inner.preview
+        self.values = inner.values
+        self.level = np.zeros(inner.njoint)
+        self.left = np.zeros(inner.njoint, dtype=int)
+
+    def reset(self, nsim: int) -> None:
+        self.inner.reset(nsim)
+        self.nsim = nsim
+
+    def step(self, psi, ref, nstep):
+        kp = np.broadcast_to(self.inner.values["kp"], psi.shape)
+        ff = kp * (ref[..., 1] - ref[..., 0]) / self.period  # open loop: psi unused
+        u = np.repeat(ff[:, None, :], nstep, axis=1)
+        for k in range(nstep):
+            for j in range(self.njoint):
+                if self.left[j] <= 0:
+                    self.level[j] = self.excitation * self.rng.choice([-1.0, 1.0])
+                    self.left[j] = self.rng.integers(50, 151)
+                self.left[j] -= 1
+            u[:, k, :] += self.level
+        return np.clip(u, -1.0, 1.0)
+
+    def state(self):
+        return self.inner.state()
+
+
+class _Collect(SinkBase):
+    """The applied command and the joint velocities after every physics step."""
+
+    fields = ("qvel",)
+
+    def start(self, run):
+        self.dofs = run.sim.arm_dof_adr
+        self.u, self.v = [], []
+
+    def physics(self, step0, records, control):
+        self.u.append(control[0].copy())
+        self.v.append(records["qvel"][0][:, self.dofs].copy())
+
+
 def identify(
     scenario: str = "painting_line",
     excitation: float = 0.1,
@@ -224,56 +273,13 @@ def identify(
     [scenario].seed), and fit model (3) per joint in windows along the path. Model (3) does
     not describe the oil-column modes (periods 35-230 ms on this plant, model README): the
     fit averages them."""
-
-    class Excited(Controller):
-        name = "open_loop+excitation"
-
-        def __init__(self, inner: Controller) -> None:
-            self.inner = inner
-            self.period, self.njoint, self.lsb = inner.period, inner.njoint, inner.lsb
-            self.preview = inner.preview
-            self.values = inner.values
-            self.level = np.zeros(3)
-            self.left = np.zeros(3, dtype=int)
-
-        def reset(self, nsim: int) -> None:
-            self.inner.reset(nsim)
-            self.nsim = nsim
-
-        def step(self, psi, ref, nstep):
-            kp = np.broadcast_to(self.inner.values["kp"], psi.shape)
-            ff = kp * (ref[..., 1] - ref[..., 0]) / self.period  # open loop: psi unused
-            u = np.repeat(ff[:, None, :], nstep, axis=1)
-            for k in range(nstep):
-                for j in range(3):
-                    if self.left[j] <= 0:
-                        self.level[j] = excitation * rng.choice([-1.0, 1.0])
-                        self.left[j] = rng.integers(50, 151)
-                    self.left[j] -= 1
-                u[:, k, :] += self.level
-            return np.clip(u, -1.0, 1.0)
-
-        def state(self):
-            return self.inner.state()
-
-    class Collect(SinkBase):
-        fields = ("qvel",)
-
-        def start(self, run):
-            self.dofs = run.sim.arm_dof_adr
-            self.u, self.v = [], []
-
-        def physics(self, step0, records, control):
-            self.u.append(control[0].copy())
-            self.v.append(records["qvel"][0][:, self.dofs].copy())
-
     overrides = dict(overrides or {})
     if duration is not None:
         overrides["scenario.duration"] = duration
     scn = load_for_run(scenario, overrides, "fixed_p")
     rng = np.random.default_rng(scn["scenario"]["seed"] if seed is None else seed)
-    sink = Collect()
-    run_scenario(scn, sinks=[sink], wrap_controller=Excited)
+    sink = _Collect()
+    run_scenario(scn, sinks=[sink], wrap_controller=lambda c: _Excited(c, excitation, rng))
     u, v = np.concatenate(sink.u), np.concatenate(sink.v)
     step = physics_timestep(scn["scenario"]["model"])
     return identify_path(
