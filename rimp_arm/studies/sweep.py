@@ -246,6 +246,44 @@ def _split(ids: list[int], size: int) -> list[list[int]]:
     return [list(map(int, a)) for a in np.array_split(np.array(ids), n) if len(a)]
 
 
+def _law_of(scenario, ctrl, keys, overrides, first) -> str:
+    """The law's name (None: the file's own), checked against the swept controller keys."""
+    from rimp_arm.controllers import REGISTRY
+    from rimp_arm.engine.runner import load_for_run
+
+    # the file's own law: a parameter it lacks is load's error ("unknown parameter")
+    name = ctrl or load_for_run(scenario, {**overrides, **first}, None)["controller"]["name"]
+    if name not in REGISTRY:  # load_for_run's message names the allowed laws
+        load_for_run(scenario, overrides, name)
+    for key in keys:
+        sec, _, param = key.partition(".")
+        if sec == "controller" and param != "period" and param not in REGISTRY[name].params:
+            have = ", ".join(REGISTRY[name].params) or "(none)"
+            raise _error(
+                f"{key}: not a parameter of controller {name} (its parameters: {have}); "
+                "sweep it with a --controller that has it"
+            )
+    return name
+
+
+def _chunk_id(name, seed, part, keys, points, scns) -> str:
+    """What a chunk's part file is named by: everything its rows depend on."""
+    import mujoco
+
+    from rimp_arm._version import __version__
+
+    blob = {
+        "layout": _PART_VERSION,
+        "versions": [__version__, mujoco.__version__],
+        "controller": name,
+        "seed": seed,
+        "points": part,
+        "values": [{k: points[i][k] for k in keys} for i in part],
+        "scenarios": [[s.path, s.data] for s in scns],
+    }
+    return hashlib.sha256(_json(blob).encode()).hexdigest()[:20]
+
+
 def plan(
     scenario: str,
     controllers: Sequence[str | None],
@@ -260,11 +298,8 @@ def plan(
     chunks: per controller, points grouped by the values of the swept keys that may not
     differ in one batch, each group split into balanced chunks of <= chunk_size. None as a
     controller: the scenario's own (as `rimp-arm run` without --controller)."""
-    import mujoco
 
-    from rimp_arm._version import __version__
     from rimp_arm.config.scenario import ScenarioError
-    from rimp_arm.controllers import REGISTRY
     from rimp_arm.engine.runner import load_batch, load_for_run, per_sim_keys
 
     if chunk_size < 1:
@@ -275,18 +310,7 @@ def plan(
     chunks = []
     for ctrl in controllers:
         first = {k: points[0][k] for k in keys}
-        # the file's own law: a parameter it lacks is load's error ("unknown parameter")
-        name = ctrl or load_for_run(scenario, {**overrides, **first}, None)["controller"]["name"]
-        if name not in REGISTRY:  # load_for_run's message names the allowed laws
-            load_for_run(scenario, overrides, name)
-        for key in keys:
-            sec, _, param = key.partition(".")
-            if sec == "controller" and param != "period" and param not in REGISTRY[name].params:
-                have = ", ".join(REGISTRY[name].params) or "(none)"
-                raise _error(
-                    f"{key}: not a parameter of controller {name} (its parameters: {have}); "
-                    "sweep it with a --controller that has it"
-                )
+        name = _law_of(scenario, ctrl, keys, overrides, first)
         base = load_for_run(scenario, {**overrides, **first}, ctrl, note)
         batchable = set(per_sim_keys(base))
         vary = [k for k in keys if k in batchable]
@@ -310,19 +334,7 @@ def plan(
                     raise _error(
                         f"sweep (controller {name}, points {part[0]}..{part[-1]}): {exc}"
                     ) from None
-                ident = hashlib.sha256(
-                    _json(
-                        {
-                            "layout": _PART_VERSION,
-                            "versions": [__version__, mujoco.__version__],
-                            "controller": name,
-                            "seed": seed,
-                            "points": part,
-                            "values": [{k: points[i][k] for k in keys} for i in part],
-                            "scenarios": [[s.path, s.data] for s in scns],
-                        }
-                    ).encode()
-                ).hexdigest()[:20]
+                ident = _chunk_id(name, seed, part, keys, points, scns)
                 chunks.append(Chunk(ident, name, part, scns, fixed, per_sim))
     return chunks
 
@@ -735,6 +747,51 @@ def _map_plot(rm: dict[str, Any], out: Path) -> str:
     return name
 
 
+def _per_law_rows(df: pd.DataFrame) -> list[str]:
+    rows = []
+    for law, d in df.groupby("controller", sort=False):
+        for j in JOINTS:
+            w = d[f"joints.{j}.within_1lsb"].to_numpy(float)
+            mx = d[f"joints.{j}.max_abs_error_lsb"].to_numpy(float)
+            rows.append(
+                f"| {law} | {len(d)} | {int(d['diverged'].sum())} | {j} "
+                f"| {100 * np.nanmean(w):.1f}% | {100 * np.nanpercentile(w, 5):.1f}% "
+                f"| {100 * np.nanmin(w):.1f}% | {np.nanmean(mx):.2f} "
+                f"| {np.nanpercentile(mx, 95):.2f} | {np.nanmax(mx):.2f} |"
+            )
+    return rows
+
+
+def _map_lines(rm: dict[str, Any], out: Path) -> list[str]:
+    """summary.md's robustness map: the figure and one table per law."""
+    name = _map_plot(rm, out)
+    lines = [
+        f"## Robustness map: {rm['x']} x {rm['y']}",
+        "",
+        "Per cell, the pooled fraction of sampling instants within 1 LSB of the worst "
+        "joint; robust (*) where >= 95%.",
+        "",
+        f"![robustness map]({name})",
+        "",
+    ]
+    for law, g in rm["maps"].items():
+        ok = int((g >= ROBUST_WITHIN).sum())
+        lines += [
+            f"**{law}**: {ok} of {int(np.isfinite(g).sum())} cells robust",
+            "",
+            f"| {rm['y']} \\ {rm['x']} | " + " | ".join(rm["xlabels"]) + " |",
+            "|---" * (len(rm["xlabels"]) + 1) + "|",
+        ]
+        for cy, label in reversed(list(enumerate(rm["ylabels"]))):
+            cells = [
+                "" if not np.isfinite(v) else f"{100 * v:.0f}%" + (" *" if v >= 0.95 else "")
+                for v in g[cy]
+            ]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
 def write_summary(
     df: pd.DataFrame, out: Path, keys: list[str], failed: list, scenario: str, seed: int
 ) -> None:
@@ -756,16 +813,7 @@ def write_summary(
             "| max mean | max p95 | max worst |",
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for law, d in df.groupby("controller", sort=False):
-            for j in JOINTS:
-                w = d[f"joints.{j}.within_1lsb"].to_numpy(float)
-                mx = d[f"joints.{j}.max_abs_error_lsb"].to_numpy(float)
-                lines.append(
-                    f"| {law} | {len(d)} | {int(d['diverged'].sum())} | {j} "
-                    f"| {100 * np.nanmean(w):.1f}% | {100 * np.nanpercentile(w, 5):.1f}% "
-                    f"| {100 * np.nanmin(w):.1f}% | {np.nanmean(mx):.2f} "
-                    f"| {np.nanpercentile(mx, 95):.2f} | {np.nanmax(mx):.2f} |"
-                )
+        lines += _per_law_rows(df)
         lines.append("")
         plots = _plots(df, out, keys)
         if plots:
@@ -773,34 +821,7 @@ def write_summary(
             lines += [f"![{p}]({p})" for p in plots] + [""]
         numeric = [k for k in keys if _numeric(df, k)]
         if len(numeric) >= 2:
-            rm = robustness_map(df, numeric[0], numeric[1])
-            name = _map_plot(rm, out)
-            lines += [
-                f"## Robustness map: {rm['x']} x {rm['y']}",
-                "",
-                "Per cell, the pooled fraction of sampling instants within 1 LSB of the worst "
-                "joint; robust (*) where >= 95%.",
-                "",
-                f"![robustness map]({name})",
-                "",
-            ]
-            for law, g in rm["maps"].items():
-                ok = int((g >= ROBUST_WITHIN).sum())
-                lines += [
-                    f"**{law}**: {ok} of {int(np.isfinite(g).sum())} cells robust",
-                    "",
-                    f"| {rm['y']} \\ {rm['x']} | " + " | ".join(rm["xlabels"]) + " |",
-                    "|---" * (len(rm["xlabels"]) + 1) + "|",
-                ]
-                for cy, label in reversed(list(enumerate(rm["ylabels"]))):
-                    cells = [
-                        ""
-                        if not np.isfinite(v)
-                        else f"{100 * v:.0f}%" + (" *" if v >= 0.95 else "")
-                        for v in g[cy]
-                    ]
-                    lines.append(f"| {label} | " + " | ".join(cells) + " |")
-                lines.append("")
+            lines += _map_lines(robustness_map(df, numeric[0], numeric[1]), out)
     if failed:
         lines += ["## Failed chunks", ""]
         for f in failed:
