@@ -4,6 +4,8 @@ keeps finished chunks and --resume runs only the rest; a failed chunk is reporte
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
@@ -410,3 +412,34 @@ def test_tmp_out_leaves_nothing(cluster):
     df = rimp_arm.sweep("pressure_drop", overrides=SHORT, scheduler=cluster, progress=False)
     assert len(df) == 1 and df["controller"].iloc[0] == "sampled_proportional"
     assert set(Path(tempfile.gettempdir()).glob("rimp-sweep-*")) == before
+
+
+def test_an_earlier_sweep_is_kept_and_the_table_keeps_its_provenance(cluster, tmp_path):
+    """A second sweep into the same --out is refused before any work (exit 2, naming
+    --resume and --overwrite); --overwrite replaces it. The fixed --set values, the
+    scenario's hash, the laws, seed and versions are in the Parquet metadata and summary.md."""
+    import hashlib
+
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "sw"
+    argv = ["sweep", "pressure_drop", "--out", str(out), "--scheduler", cluster, "--quiet"]
+    argv += ["--grid", "plant.payload_mass=10,20", "--seed", "3"]
+    for k, v in SHORT.items():
+        argv += ["--set", f"{k}={v}"]
+    assert cli.main(argv) == 0
+    before = (out / "results.parquet").read_bytes()
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert cli.main(argv) == 2
+    assert "holds an earlier sweep" in err.getvalue() and "--overwrite" in err.getvalue()
+    assert (out / "results.parquet").read_bytes() == before  # untouched
+    assert cli.main([*argv, "--overwrite"]) == 0
+    meta = json.loads(pq.read_schema(out / "results.parquet").metadata[b"rimp_arm.sweep"])
+    src = Path(meta["scenario_file"])
+    assert meta["scenario_sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
+    assert meta["set"] == SHORT and meta["seed"] == 3
+    assert meta["grid"] == {"plant.payload_mass": [10, 20]}
+    assert meta["rimp_arm_version"] == rimp_arm.__version__
+    summary = (out / "summary.md").read_text()
+    assert "`scenario.duration=1.0`" in summary and meta["scenario_sha256"][:16] in summary

@@ -476,6 +476,7 @@ def sweep(
     scheduler: str | None = None,
     workers: int | None = None,
     resume: bool = False,
+    overwrite: bool = False,
     chunk_size: int = DEFAULT_CHUNK,
     retries: int = 1,
     progress: bool | None = None,
@@ -488,9 +489,15 @@ def sweep(
     A chunk failing after `retries` retries is reported in df.attrs["failed"] (and
     DIR/failed.json, summary.md); df.attrs also holds "chunks_run" and "chunks_skipped".
     KeyboardInterrupt: the workers stop, finished chunks are in DIR/results.parquet, then it
-    is raised; `resume=True` reruns only the chunks without a part file."""
+    is raised; `resume=True` reruns only the chunks without a part file. An `out` that holds
+    an earlier sweep is refused unless `resume` or `overwrite`. The table's Parquet metadata
+    (key "rimp_arm.sweep"), summary.md and df.attrs["provenance"] keep what made it: the
+    scenario file and its SHA-256, the fixed --set values, the grid, draws, seed, laws and
+    versions."""
     import rimp_arm.model  # noqa: F401  (builds the plugin once here, before workers import it)
 
+    if out is not None and not resume and not overwrite:
+        _refuse_earlier(Path(out))
     ctrls, keys, points, sample_idx = _points(
         scenario, controllers, grid, random, samples, seed, overrides
     )
@@ -516,11 +523,12 @@ def sweep(
         if todo:
             run = (todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
             interrupted = _on_cluster(scheduler, workers, run, bar)
-        df = _merge(out, chunks, parts)
+        prov = provenance(scenario, ctrls, grid, random, samples, seed, overrides)
+        df = _merge(out, chunks, parts, prov)
         if tmpdir is None:
             _atomic(out / "failed.json", lambda p: Path(p).write_text(_json(failed) + "\n"))
             if not interrupted:
-                write_summary(df, out, keys, failed, scenario, seed)
+                write_summary(df, out, keys, failed, scenario, seed, prov)
         df.attrs["failed"] = failed
         df.attrs["chunks_run"] = len(todo) - len(failed)
         df.attrs["chunks_skipped"] = len(chunks) - len(todo)
@@ -613,9 +621,43 @@ def _run_all(client, todo, parts, keys, points, sample_idx, seed, retries, bar, 
         raise
 
 
-def _merge(out: Path, chunks: list[Chunk], parts: Path) -> pd.DataFrame:
-    """results.parquet from the part files of this sweep's chunks (in a fixed order)."""
+def _refuse_earlier(out: Path) -> None:
+    if (out / "results.parquet").exists() or any((out / "parts").glob("chunk-*.parquet")):
+        raise _error(
+            f"--out {out}: holds an earlier sweep (results.parquet); give --resume to finish "
+            "it, --overwrite to replace it, or another --out"
+        )
+
+
+def provenance(scenario, controllers, grid, random, samples, seed, overrides) -> dict:
+    """What a sweep's table comes from (kept in its Parquet metadata and summary.md)."""
+    import mujoco
+
+    from rimp_arm._version import __version__
+    from rimp_arm.config.scenario import resolve
+
+    path = resolve(scenario)
+    return {
+        "scenario": scenario,
+        "scenario_file": str(path),
+        "scenario_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        "set": {k: _value(v) for k, v in (overrides or {}).items()},
+        "grid": {k: list(v) for k, v in (grid or {}).items()},
+        "random": {k: getattr(v, "text", str(v)) for k, v in (random or {}).items()},
+        "samples": samples,
+        "seed": seed,
+        "controllers": [c or "(the file's)" for c in controllers],
+        "rimp_arm_version": __version__,
+        "mujoco_version": mujoco.__version__,
+    }
+
+
+def _merge(out: Path, chunks: list[Chunk], parts: Path, prov: dict | None = None):
+    """results.parquet from the part files of this sweep's chunks (in a fixed order), its
+    provenance in the file's metadata."""
     import pandas as pd
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
     frames = [pd.read_parquet(p) for c in chunks if (p := parts / f"chunk-{c.id}.parquet").exists()]
     if frames:
@@ -629,8 +671,14 @@ def _merge(out: Path, chunks: list[Chunk], parts: Path) -> pd.DataFrame:
         )
     else:
         df = pd.DataFrame(columns=["controller", "seed", "point", "sample"])
-    _atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
-    return pd.read_parquet(out / "results.parquet")
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    meta = dict(table.schema.metadata or {})
+    meta[b"rimp_arm.sweep"] = _json(prov or {}).encode()
+    table = table.replace_schema_metadata(meta)
+    _atomic(out / "results.parquet", lambda p: pq.write_table(table, p))
+    df = pd.read_parquet(out / "results.parquet")
+    df.attrs["provenance"] = prov or {}
+    return df
 
 
 # --------------------------------------------------------------------------- summary, plots
@@ -793,10 +841,26 @@ def _map_lines(rm: dict[str, Any], out: Path) -> list[str]:
 
 
 def write_summary(
-    df: pd.DataFrame, out: Path, keys: list[str], failed: list, scenario: str, seed: int
+    df: pd.DataFrame,
+    out: Path,
+    keys: list[str],
+    failed: list,
+    scenario: str,
+    seed: int,
+    prov: dict | None = None,
 ) -> None:
-    """DIR/summary.md: per-law statistics, the plots, the robustness map, failures."""
+    """DIR/summary.md: provenance, per-law statistics, the plots, the robustness map,
+    failures."""
     lines = [f"# Sweep of {scenario}", ""]
+    if prov:
+        fixed = ", ".join(f"`{k}={v}`" for k, v in prov["set"].items()) or "none"
+        lines += [
+            f"From `{prov['scenario_file']}` (SHA-256 {prov['scenario_sha256'][:16]}...); "
+            f"fixed --set: {fixed}; laws: {', '.join(prov['controllers'])}; seed {prov['seed']}; "
+            f"rimp-arm {prov['rimp_arm_version']}, MuJoCo {prov['mujoco_version']} (all of it "
+            "in results.parquet's metadata, key rimp_arm.sweep).",
+            "",
+        ]
     if len(df) == 0:
         lines += ["No finished simulations.", ""]
     else:
@@ -855,6 +919,7 @@ def add_parsers(sub) -> None:
     s.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, tcp://HOST:PORT")
     s.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
     s.add_argument("--resume", action="store_true", help="run only chunks not yet in --out")
+    s.add_argument("--overwrite", action="store_true", help="replace an earlier sweep in --out")
     s.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK, help="simulations per Batch")
     s.add_argument("--quiet", action="store_true", help="no progress")
     s.set_defaults(func=cmd_sweep)
@@ -887,6 +952,7 @@ def cmd_sweep(args) -> int:
                 scheduler=args.scheduler,
                 workers=args.workers,
                 resume=args.resume,
+                overwrite=args.overwrite,
                 chunk_size=args.chunk_size,
                 progress=False if args.quiet else None,
                 note=note,
