@@ -94,3 +94,15 @@ def test_resolved_cells_match_a_4x_finer_step_and_unresolved_ones_do_not(monkeyp
     c = _within(2.24, monkeypatch, None)
     d = _within(2.24, monkeypatch, 0.00025)
     assert np.max(np.abs(c - d)) > 0.05, (c, d)
+
+
+@pytest.mark.slow
+def test_the_map_reruns_into_the_same_folder(tmp_path):
+    """The report's map folder is its own: a second run replaces it (a sweep's --out with an
+    earlier sweep would be refused)."""
+    from rimp_arm.studies.reproduce import reproduce
+
+    for _ in range(2):
+        blob = reproduce(tmp_path, quick=True, echo=lambda *_: None, section="map")
+    assert len(blob["boundary"]["cells"]) == 24
+    assert (tmp_path / "boundary" / "results.parquet").is_file()

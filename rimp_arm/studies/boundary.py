@@ -148,6 +148,7 @@ def run_map(
         },
         overrides={"scenario.model": "rimp1000", "scenario.duration": duration},
         out=out,
+        overwrite=True,  # the map's own folder of the report: a rerun replaces it
         workers=workers,
         progress=False,
         note=note,
