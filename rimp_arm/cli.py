@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rimp_arm.config.options import Interrupted, check_outputs, parse_sets
+from rimp_arm.config.options import Interrupted, check_outputs, command, parse_sets
 from rimp_arm.config.scenario import ScenarioError, bundled
 from rimp_arm.files import write_json_atomic
 
@@ -211,7 +211,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rimp-arm", description=__doc__)
     p.add_argument("--version", action="version", version=f"rimp-arm {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a scenario (bundled name or TOML path)")
+    r = command(
+        sub,
+        "run",
+        "run a scenario (bundled name or TOML path)",
+        "rimp-arm run pressure_drop --controller fixed_p --set plant.payload_mass=30 "
+        "--metrics out/m.json --plot out/m.png",
+    )
     r.add_argument("scenario")
     r.add_argument("--controller", help="replace [controller].name")
     r.add_argument(
@@ -239,9 +245,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot", metavar="PATH.png", help="write a figure: error in LSB, gains, pressures"
     )
     r.set_defaults(func=cmd_run)
-    ls = sub.add_parser("list", help="list bundled scenarios, controllers and models")
+    ls = command(sub, "list", "list bundled scenarios, controllers and models", "rimp-arm list")
     ls.set_defaults(func=cmd_list)
-    v = sub.add_parser("view", help="open a Rerun recording (.rrd) in the Rerun viewer")
+    v = command(
+        sub,
+        "view",
+        "open a Rerun recording (.rrd) in the Rerun viewer",
+        "rimp-arm view out/payload_drop.rrd",
+    )
     v.add_argument("path", metavar="PATH.rrd")
     v.add_argument("--print-command", action="store_true", help=argparse.SUPPRESS)
     v.set_defaults(func=cmd_view)

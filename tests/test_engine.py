@@ -376,3 +376,22 @@ def test_adaptive_beats_fixed_gain_under_pressure_drop(tmp_path):
     fixed = _after_event(res["fixed_p"], 3.0)
     assert adaptive[0] >= 0.95, adaptive
     assert fixed[0] < adaptive[0] - 0.05, (fixed, adaptive)
+
+
+def test_every_command_helps_with_defaults_and_an_example(capsys):
+    """--help of each subcommand ends with one example and shows real defaults (not None,
+    False or [])."""
+    import pytest as _pytest
+
+    from rimp_arm import cli
+
+    for name in ("run", "list", "view", "reproduce", "identify", "sweep"):
+        with _pytest.raises(SystemExit):
+            cli.main([name, "--help"])
+        text = capsys.readouterr().out
+        assert "example:\n  rimp-arm " + name in text, name
+        assert "(default: None)" not in text and "(default: [])" not in text, name
+    with _pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    text = capsys.readouterr().out
+    assert "(default: 64)" in text and "(default: 0)" in text  # --chunk-size, --seed

@@ -4,6 +4,7 @@ the commands that use it, so that none imports another (or the CLI) for these.""
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import tempfile
@@ -77,3 +78,28 @@ class Interrupted:
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
             signal.signal(sig, old)
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """--help that shows each option's default (where it has a real one) and keeps the
+    examples of the epilog as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        empty = default is None or default is False or default == [] or default is argparse.SUPPRESS
+        if "%(default)" not in text and not empty and action.option_strings:
+            text += " (default: %(default)s)"
+        return text
+
+
+def command(sub, name: str, help: str, example: str, **kwargs) -> argparse.ArgumentParser:
+    """A subcommand with its defaults shown and one example in its --help."""
+    return sub.add_parser(
+        name,
+        help=help,
+        description=help,
+        epilog=f"example:\n  {example}",
+        formatter_class=HelpFormatter,
+        **kwargs,
+    )

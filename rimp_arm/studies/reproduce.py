@@ -725,8 +725,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def add_parsers(sub) -> None:
-    r = sub.add_parser(
-        "reproduce", help="the paper's section-3 and section-4 claims: run, judge, report"
+    from rimp_arm.config.options import command
+
+    r = command(
+        sub,
+        "reproduce",
+        "the paper's section-3 and section-4 claims and the boundary map: run, judge, report",
+        "rimp-arm reproduce --quick --out out/reproduce",
     )
     r.add_argument("--out", default="out/reproduce", help="report directory")
     r.add_argument("--quick", action="store_true", help="8 s runs (for CI)")
@@ -745,9 +750,14 @@ def add_parsers(sub) -> None:
         "the hydraulic arm; map: where the sampled laws hold (the hydraulic arm re-sized x "
         "sampling period x payload, on the sweep machinery); all (default): all three",
     )
-    r.add_argument("--quiet", action="store_true")
+    r.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     r.set_defaults(func=cmd_reproduce)
-    i = sub.add_parser("identify", help="fit model (3) along a scenario's path")
+    i = command(
+        sub,
+        "identify",
+        "fit model (3) along a scenario's path (J/g, the velocity gain, g psi' dominance)",
+        "rimp-arm identify painting_line --set plant.payload_mass=40 --json out/id.json",
+    )
     i.add_argument("scenario", nargs="?", default="painting_line")
     i.add_argument("--excitation", type=float, default=0.1, help="valve-current amplitude")
     i.add_argument("--window", type=float, default=1.0, help="fit window (s)")

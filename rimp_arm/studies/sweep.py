@@ -901,7 +901,15 @@ def write_summary(
 
 def add_parsers(sub) -> None:
     """Register `rimp-arm sweep` on the CLI's subparsers."""
-    s = sub.add_parser("sweep", help="sweep / Monte Carlo: one Batch per chunk, Dask, Parquet")
+    from rimp_arm.config.options import command
+
+    s = command(
+        sub,
+        "sweep",
+        "sweep / Monte Carlo: one Batch per chunk, Dask, Parquet",
+        "rimp-arm sweep pressure_drop --grid plant.payload_mass=10,30 "
+        "--random 'events.0.scale=uniform(0.7,0.9)' --samples 4 --out out/sweep",
+    )
     s.add_argument("scenario")
     s.add_argument(
         "--controller", action="append", default=[], help="a law (repeatable; default the file's)"
