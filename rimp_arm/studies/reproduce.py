@@ -739,8 +739,8 @@ def add_parsers(sub) -> None:
         "--workers",
         type=int,
         default=0,
-        help="run on a Dask LocalCluster of N worker processes, as sweeps do (default 0: "
-        "here, in order; the cluster's start costs more than the 40 short runs save)",
+        help="run on a Dask LocalCluster of N worker processes, as sweeps do (0: here, in "
+        "order; the cluster's start costs more than the 40 short runs save)",
     )
     r.add_argument(
         "--section",
@@ -748,7 +748,7 @@ def add_parsers(sub) -> None:
         default="all",
         help="3: the model-reference laws on the electric arm; 4: the sampled-data laws on "
         "the hydraulic arm; map: where the sampled laws hold (the hydraulic arm re-sized x "
-        "sampling period x payload, on the sweep machinery); all (default): all three",
+        "sampling period x payload, on the sweep machinery); all: all three",
     )
     r.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     r.set_defaults(func=cmd_reproduce)
