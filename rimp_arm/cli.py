@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rimp_arm.config.options import Interrupted, check_outputs, command, parse_sets
+from rimp_arm.config.options import Interrupted, add_set, check_outputs, command, parse_sets
 from rimp_arm.config.scenario import ScenarioError, bundled
 from rimp_arm.files import write_json_atomic
 
@@ -220,13 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("scenario")
     r.add_argument("--controller", help="replace [controller].name")
-    r.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override a scenario key (repeatable); VALUE is TOML",
-    )
+    add_set(r, "override a scenario key (repeatable); VALUE is TOML")
     r.add_argument("--metrics", metavar="PATH", help="write the metrics as JSON")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
     r.add_argument(

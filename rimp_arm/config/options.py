@@ -93,6 +93,13 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return text
 
 
+def add_set(parser: argparse.ArgumentParser, help: str) -> None:
+    """The repeatable --set SECTION.KEY=VALUE option (read with `parse_sets`)."""
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help=help
+    )
+
+
 def command(sub, name: str, help: str, example: str, **kwargs) -> argparse.ArgumentParser:
     """A subcommand with its defaults shown and one example in its --help."""
     return sub.add_parser(

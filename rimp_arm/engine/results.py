@@ -111,7 +111,6 @@ class Metrics:
         self.saturated = np.zeros((nsim, 3))
         self.nphys = 0
         self.k = 0
-        self.diverged = False
         # each simulation runs until it fails (NaN, a MuJoCo warning or error, lost tracking),
         # then is frozen out of the figures: its first `valid_k` samples and `nphys_sim`
         # physics steps are its own; the others run on, as in a batch without it
@@ -217,7 +216,6 @@ class Metrics:
                 )
                 self.valid_k[i] = k + 1
             self.alive[i] = False
-        self.diverged = any(f[1] == "diverged" for f in self.failure.values())
 
     def result(self, wall: float) -> RunResult:
         self._reduce()

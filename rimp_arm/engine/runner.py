@@ -378,7 +378,6 @@ def _merge_groups(parts: list[tuple[np.ndarray, Metrics, RunResult]], nsim: int)
     merged.valid_k = np.concatenate([acc.valid_k for acc in accs])[order]
     merged.failure = {int(ids[i]): f for ids, acc, _ in parts for i, f in acc.failure.items()}
     merged.nphys = max(acc.nphys for acc in accs)
-    merged.diverged = any(acc.diverged for acc in accs)
     merged._fill = 0
     wall = sum(r.metrics["wall_time_s"] for _, _, r in parts)
     res = merged.result(wall)

@@ -44,6 +44,7 @@ LAWS = (
     ("(ii) (24)+(23)", "sampled_proportional"),
     ("fixed-gain (24)", "fixed_p"),
 )
+LAW_OF = {ctrl: label for label, ctrl in LAWS}
 #: actuator_scale of rimp1000: lowest mode on the path about 6-50 Hz at the rated 40 kg,
 #: 13-100 Hz empty; below 0.1 the arm cannot hold 40 kg after the supply drop
 SCALES = (0.1, 0.14, 0.2, 0.28, 0.4, 0.56, 0.8, 1.12, 1.6, 2.24, 3.2, 4.5)
@@ -160,14 +161,13 @@ def run_map(
 def _cell(row: dict[str, Any], modes: dict) -> dict[str, Any]:
     """One cell of the map from a sweep row: its law, sizing, period, payload, modes and
     worst-joint within-1-LSB (0 for a run that failed)."""
-    law_of = {ctrl: label for label, ctrl in LAWS}
     s, kg, per = row["plant.actuator_scale"], row["plant.payload_mass"], row["controller.period"]
     within = [row[f"joints.{j}.within_1lsb_after_settle"] for j in JOINTS]
     bad = bool(row["diverged"]) or bool(row["lost_tracking"]) or not np.all(np.isfinite(within))
     worst = 0.0 if bad else float(min(within))
     low, high, h = modes[(s, kg)]
     return {
-        "law": law_of[row["controller"]],
+        "law": LAW_OF[row["controller"]],
         "actuator_scale": float(s),
         "payload_kg": float(kg),
         "period_s": float(per),

@@ -725,7 +725,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def add_parsers(sub) -> None:
-    from rimp_arm.config.options import command
+    from rimp_arm.config.options import add_set, command
 
     r = command(
         sub,
@@ -762,12 +762,9 @@ def add_parsers(sub) -> None:
     i.add_argument("--excitation", type=float, default=0.1, help="valve-current amplitude")
     i.add_argument("--window", type=float, default=1.0, help="fit window (s)")
     i.add_argument("--json", metavar="PATH", help="write the summary as JSON")
-    i.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override a scenario key (repeatable), e.g. plant.area_scale=2 or "
+    add_set(
+        i,
+        "override a scenario key (repeatable), e.g. plant.area_scale=2 or "
         "scenario.model=rimp1000_rated60",
     )
     i.set_defaults(func=cmd_identify)

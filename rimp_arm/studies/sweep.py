@@ -901,7 +901,7 @@ def write_summary(
 
 def add_parsers(sub) -> None:
     """Register `rimp-arm sweep` on the CLI's subparsers."""
-    from rimp_arm.config.options import command
+    from rimp_arm.config.options import add_set, command
 
     s = command(
         sub,
@@ -922,7 +922,7 @@ def add_parsers(sub) -> None:
     )
     s.add_argument("--samples", type=int, default=None, help="draws per grid point (--random)")
     s.add_argument("--seed", type=int, default=0, help="seed of the draws")
-    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="fixed key")
+    add_set(s, "a fixed key (repeatable)")
     s.add_argument("--out", default="out/sweep", help="directory (results.parquet, summary.md)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler, tcp://HOST:PORT")
     s.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
