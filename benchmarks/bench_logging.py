@@ -120,13 +120,16 @@ def compare_encoders(n: int = 20000) -> None:
                 x.rotation.w, x.rotation.x, x.rotation.y, x.rotation.z = q[i][k]
             m.SerializeToString()
 
-    js_layout = protopack.joint_states_layout(["waist", "shoulder", "elbow"])
+    from rimp_arm.plants import HydraulicArm
+
+    js_fields = protopack.joint_fields(HydraulicArm)
+    js_layout = protopack.joint_states_layout(HydraulicArm.joints, js_fields)
     tf_layout = protopack.frame_transforms_layout("world", bodies)
 
     def values(lo, hi):
         v = protopack.timestamp_values(ns[lo:hi])
         w = dict(v)
-        for k, (field, _) in enumerate(protopack.JOINT_FIELDS):
+        for k, (field, _) in enumerate(js_fields):
             for j in range(3):
                 v[f"{field}{j}"] = joint[lo:hi, k, j]
         for b in range(5):

@@ -11,7 +11,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from rimp_arm.model import JOINTS, rigid_payload_model
+from rimp_arm.arm import arm_joints
 
 
 class ArmDynamics:
@@ -26,13 +26,13 @@ class ArmDynamics:
                 "plant has none (its actuators are not torque sources); allowed: a torque-driven "
                 "model (Plant.torque_driven)"
             )
-        kwargs = {} if payload_mass is None else {"payload_mass": payload_mass}
-        self.model = rigid_payload_model(**kwargs, variant=plant.name)
+        self.model = plant.rigid_model(payload_mass)
         self.data = mujoco.MjData(self.model)
         self.scale = plant.psi_scale(model)  # psi per joint angle (the gears)
         self.peak = plant.command_scale(model)  # N m of the motor per unit command
-        self.dofs = np.array([self.model.joint(j).dofadr[0] for j in JOINTS])
-        self.qadr = np.array([self.model.joint(j).qposadr[0] for j in JOINTS])
+        self.joints = arm_joints(self.model)
+        self.dofs = np.array([self.model.joint(j).dofadr[0] for j in self.joints])
+        self.qadr = np.array([self.model.joint(j).qposadr[0] for j in self.joints])
 
     def inverse(self, psi: np.ndarray, dpsi: np.ndarray, ddpsi: np.ndarray) -> np.ndarray:
         """Commands (..., 3) (normalised motor torques) that give the motor accelerations
@@ -77,13 +77,14 @@ class ArmDynamics:
         if getattr(self, "_rd", None) is not None:
             return
         m = self.model
-        if m.nv != len(JOINTS):
+        joints = arm_joints(m)
+        if m.nv != len(joints):
             raise ValueError("the regressor needs a model whose only dofs are the arm's joints")
         self._rd = mujoco.MjData(m)
         self.payload = m.body("payload").id
         self._root = int(m.body_rootid[self.payload])
-        gear = np.array([m.actuator(j).gear[0] for j in JOINTS])
-        acts = [m.actuator(j).id for j in JOINTS]
+        gear = np.array([m.actuator(j).gear[0] for j in joints])
+        acts = [m.actuator(j).id for j in joints]
         #: rotor inertia reflected to the joints, G^2 J_m (kg m^2): in mj_fullM, not mj_rne
         self.rotor_inertia = m.actuator_armature[acts] * gear**2 + m.dof_armature[self.dofs]
         # the unit spatial inertias of the payload, every other body without any

@@ -1,5 +1,7 @@
 """Reference paths r(t) in joint space: joint-space splines, and Cartesian straight lines
-and circles of the tool point mapped through the arm's inverse kinematics."""
+and circles of the tool point mapped through the arm's inverse kinematics (the closed form
+of a waist-shoulder-elbow chain, `ArmGeometry`; another arm gets joint-space paths, its
+tool point by MuJoCo's forward kinematics, `ChainKinematics`)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import mujoco
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from rimp_arm.model import JOINTS
+from rimp_arm.arm import arm_joints
 
 
 class UnreachableError(ValueError):
@@ -28,9 +30,18 @@ class ArmGeometry:
     forearm: float  # elbow axis to the tool site
     lower: np.ndarray  # joint lower limits (rad)
     upper: np.ndarray  # joint upper limits (rad)
+    joints: tuple[str, ...] = ("waist", "shoulder", "elbow")
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel) -> ArmGeometry:
+    def from_model(cls, model: mujoco.MjModel) -> ArmGeometry | ChainKinematics:
+        """The closed-form geometry of a waist-shoulder-elbow arm, or MuJoCo's kinematics
+        of any other (joint-space references only)."""
+        joints = arm_joints(model)
+        names = ("turret", "upper_arm", "forearm")
+        if len(joints) != 3 or any(
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) < 0 for n in names
+        ):
+            return ChainKinematics(model)
         turret = model.body("turret").pos
         shoulder = model.body("upper_arm").pos
         elbow = model.body("forearm").pos
@@ -40,8 +51,9 @@ class ArmGeometry:
             or abs(elbow[1]) + abs(elbow[2]) + abs(tool[1]) + abs(tool[2]) > 1e-12
         ):
             raise ValueError("ArmGeometry expects a planar shoulder-elbow chain along x")
-        rng = np.array([model.joint(j).range for j in JOINTS])
+        rng = np.array([model.joint(j).range for j in joints])
         return cls(
+            joints=joints,
             shoulder_height=float(turret[2] + shoulder[2]),
             shoulder_offset=float(shoulder[0]),
             upper_arm=float(elbow[0]),
@@ -82,7 +94,7 @@ class ArmGeometry:
                 else "outside the joint limits "
                 + ", ".join(
                     f"{j} {v:+.3f} not in [{lo:+.2f}, {hi:+.2f}]"
-                    for j, v, lo, hi in zip(JOINTS, qq, self.lower, self.upper, strict=True)
+                    for j, v, lo, hi in zip(self.joints, qq, self.lower, self.upper, strict=True)
                     if not lo <= v <= hi
                 )
             )
@@ -90,6 +102,38 @@ class ArmGeometry:
                 f"point ({point[0]:.3f}, {point[1]:.3f}, {point[2]:.3f}) m is unreachable: {why}"
             )
         return q
+
+
+class ChainKinematics:
+    """Forward kinematics of any arm by MuJoCo (the site `tool`); no inverse kinematics, so
+    only joint-space references."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self.joints = arm_joints(model)
+        rng = np.array([model.joint(j).range for j in self.joints])
+        self.lower, self.upper = rng[:, 0], rng[:, 1]
+        self._qadr = np.array([model.joint(j).qposadr[0] for j in self.joints])
+        self._site = model.site("tool").id
+        self._data = mujoco.MjData(model)
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Tool point (m, world) of joint positions q (..., njoint)."""
+        q = np.asarray(q, dtype=float)
+        flat = q.reshape(-1, q.shape[-1])
+        out = np.empty((len(flat), 3))
+        d = self._data
+        for k, qk in enumerate(flat):
+            d.qpos[self._qadr] = qk
+            mujoco.mj_kinematics(self.model, d)
+            out[k] = d.site_xpos[self._site]
+        return out.reshape(*q.shape[:-1], 3)
+
+    def inverse(self, p: np.ndarray) -> np.ndarray:
+        raise UnreachableError(
+            f"Cartesian references need a waist-shoulder-elbow arm; this one has joints "
+            f"{', '.join(self.joints)}: allowed: a joint_spline reference"
+        )
 
 
 class Reference:
@@ -100,7 +144,7 @@ class Reference:
         self,
         t_knots: np.ndarray,
         q_knots: np.ndarray,
-        geometry: ArmGeometry,
+        geometry: ArmGeometry | ChainKinematics,
         tool_knots: np.ndarray | None = None,
         kind: str = "joint_spline",
     ) -> None:
@@ -115,7 +159,7 @@ class Reference:
         )
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
-        """r(t): (..., 3) joint positions (rad)."""
+        """r(t): (..., njoint) joint positions (rad)."""
         return self._q(np.clip(t, 0.0, self.t_end))
 
     def tool(self, t: np.ndarray) -> np.ndarray:
@@ -132,19 +176,19 @@ def _smooth_progress(t: np.ndarray, duration: float) -> np.ndarray:
     return s**3 * (10 - 15 * s + 6 * s**2)
 
 
-def joint_spline(times, waypoints, geometry: ArmGeometry) -> Reference:
+def joint_spline(times, waypoints, geometry: ArmGeometry | ChainKinematics) -> Reference:
     """Cubic spline through joint waypoints (rad) at times (s), zero velocity at the ends."""
     t = np.asarray(times, dtype=float)
     q = np.asarray(waypoints, dtype=float)
-    if t.ndim != 1 or q.shape != (len(t), 3):
-        raise ValueError("waypoints must be a list of [waist, shoulder, elbow] per time")
+    if t.ndim != 1 or q.shape != (len(t), len(geometry.joints)):
+        raise ValueError(f"waypoints must be a list of [{', '.join(geometry.joints)}] per time")
     if len(t) < 2 or np.any(np.diff(t) <= 0) or t[0] != 0:
         raise ValueError("times must start at 0 and increase")
     out = (q < geometry.lower) | (q > geometry.upper)
     if np.any(out):
         k, j = (int(x) for x in np.argwhere(out)[0])
         raise UnreachableError(
-            f"waypoint {k}: {JOINTS[j]} = {q[k, j]:g} rad is outside its limits "
+            f"waypoint {k}: {geometry.joints[j]} = {q[k, j]:g} rad is outside its limits "
             f"[{geometry.lower[j]:g}, {geometry.upper[j]:g}]"
         )
     return Reference(t, q, geometry)

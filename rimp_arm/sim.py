@@ -1,30 +1,30 @@
 """The simulation engine: nsim simulations of one model on `mujoco.batch.Batch`.
 
 Physics runs at the model's timestep (1 kHz); one controller interval is one
-`Batch.rollout` with that interval's control profile. Events (payload drop / pick-up,
-supply-pressure steps) happen at physics-step boundaries: the runner splits an interval
-that contains one. This module never imports loggers; it hands records to the caller.
+`Batch.rollout` with that interval's control profile. Events (a payload drop or pick-up, a
+step of a drive parameter) happen at physics-step boundaries: the runner splits an interval
+that contains one. The arm is whatever `rimp_arm.arm` describes; how its actuators hold it
+at rest and which of their parameters differ per simulation, its `Drive` says. This module
+never imports loggers; it hands records to the caller.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import mujoco
 import numpy as np
 from mujoco.batch import Batch, SimulationError
 
-from rimp_arm.model import (
-    JOINTS,
-    check_supply_pressure,
-    hold_pressures,
-    holding_ctrl,
+from rimp_arm.arm import (
+    Drive,
+    arm_joints,
+    drive_for,
+    flange_body,
     payload_offset,
     set_arm_pose,
-    supply_pressure_adr,
-    valve_params,
 )
 
 #: what every rollout records, (nsim, nstep, ...) each: what the metrics need (joint angles,
@@ -89,11 +89,11 @@ def combined_inertial(
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Per-simulation plant parameters: supply pressure (Pa; None for an arm without
-    valves) and payload mass (kg)."""
+    """Per-simulation plant parameters: payload mass (kg) and the drive's parameters
+    (`Drive.params`, e.g. a valve's supply pressure in Pa), each (nsim,) or (nsim, n)."""
 
-    supply_pressure: np.ndarray | None  # (nsim,)
     payload_mass: np.ndarray  # (nsim,)
+    drive: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 def steps_per_period(period: float, timestep: float, what: str = "period") -> int:
@@ -108,11 +108,13 @@ def steps_per_period(period: float, timestep: float, what: str = "period") -> in
 
 
 class Simulator:
-    """nsim simulations of `model` (an arm of rimp_arm.model: servo valves or d-c motors).
+    """nsim simulations of `model` (an arm as `rimp_arm.arm` describes it).
 
+    drive: how its actuators hold it and which of their parameters differ per simulation
+    (default the registered drive that claims the model, `rimp_arm.arm.drive_for`).
     command_scale: ctrl = command_scale x the control given to `rollout` (per actuator),
     e.g. a motor's peak torque (N m) for laws whose output is normalised to [-1, 1]; None:
-    ctrl is the control itself (the valve currents). hold: how a gripped payload is held,
+    ctrl is the control itself. hold: how a gripped payload is held,
     one of HOLD_MODES (default `Simulator.hold_mode`, "rigid")."""
 
     #: the hold mode of simulators made without `hold`
@@ -125,6 +127,7 @@ class Simulator:
         nthread: int = 1,
         command_scale: np.ndarray | None = None,
         hold: str | None = None,
+        drive: Drive | None = None,
     ) -> None:
         if nsim < 1:
             raise ValueError(f"nsim must be >= 1, got {nsim}")
@@ -135,14 +138,16 @@ class Simulator:
         self.nsim = int(nsim)
         self.batch = Batch(model, self.nsim, nthread=nthread)
         self.timestep = float(model.opt.timestep)
-        self.arm_qpos_adr = np.array([model.joint(j).qposadr[0] for j in JOINTS])
-        self.arm_dof_adr = np.array([model.joint(j).dofadr[0] for j in JOINTS])
+        #: the arm's joints (rimp_arm.arm.arm_joints), the order of arm_qpos and arm_qvel
+        self.joints = arm_joints(model)
+        self.arm_qpos_adr = np.array([model.joint(j).qposadr[0] for j in self.joints])
+        self.arm_dof_adr = np.array([model.joint(j).dofadr[0] for j in self.joints])
         a = self.arm_qpos_adr
         contiguous = np.array_equal(a, np.arange(a[0], a[0] + len(a)))
         self._arm_q = slice(int(a[0]), int(a[0]) + len(a)) if contiguous else a
         self.weld = model.equality("payload_weld").id
         self.payload = model.body("payload").id
-        self.forearm = model.body("forearm").id
+        self.forearm = flange_body(model)
         p = self.payload
         if np.any(model.body_ipos[p] != 0) or np.any(model.body_iquat[p] != (1, 0, 0, 0)):
             raise ValueError("the payload's frame must be its principal frame at its centre")
@@ -166,13 +171,16 @@ class Simulator:
                 "needs a body with gravcomp for MuJoCo to evaluate it (rimp_arm.model gives "
                 "the payload a negligible one)"
             )
-        self._supply_adr = supply_pressure_adr(model)
-        #: each valve's compiled supply pressure (Pa), (nu,)
-        self.compiled_supply = np.array([p.supply_pressure for p in valve_params(model)])
-        #: each simulation's nominal supply (Pa), (nsim, nu): the compiled one unless reset()
-        #: was given per-simulation values; supply-pressure events scale it
-        nvalve = len(self.compiled_supply)
-        self.nominal_supply = np.broadcast_to(self.compiled_supply, (self.nsim, nvalve)).copy()
+        self.drive = drive_for(model) if drive is None else drive
+        self._slots = {p: self.drive.slots(model, p) for p in self.drive.params}
+        fresh = mujoco.MjData(model)
+        #: each drive parameter's compiled values, one per actuator that has it
+        self.compiled = {p: getattr(fresh, f)[i].copy() for p, (f, i) in self._slots.items()}
+        #: each simulation's nominal drive parameters, (nsim, n) each: the compiled ones
+        #: unless reset() was given per-simulation values; events that scale one scale these
+        self.nominal = {
+            p: np.broadcast_to(v, (self.nsim, len(v))).copy() for p, v in self.compiled.items()
+        }
         self.command_scale = None if command_scale is None else np.asarray(command_scale, float)
         self._inertia_per_kg = model.body_inertia[self.payload] / model.body_mass[self.payload]
         #: whether the batch holds per-simulation model fields (else get_model(i) is the
@@ -208,20 +216,28 @@ class Simulator:
 
     # --- per-simulation parameters -------------------------------------------------
 
-    @property
-    def supply_pressure(self) -> np.ndarray:
-        """Live supply pressure (Pa), (nsim, nu): a view; writes take effect next step."""
-        return self.batch.bind("plugin_state")[:, self._supply_adr]
+    def drive_param(self, param: str) -> np.ndarray:
+        """Live values of a drive parameter (e.g. "supply_pressure", Pa), (nsim, n): a copy."""
+        field_name, idx = self._slot(param)
+        return self.batch.bind(field_name)[:, idx]
 
-    def set_supply_pressure(self, pressure_pa, ids: Sequence[int] | None = None) -> None:
-        """Live supply pressure (Pa) of simulations ids (default all): scalar, (n,) or
-        (n, nu); from the next step."""
+    def set_drive_param(self, param: str, values, ids: Sequence[int] | None = None) -> None:
+        """Live values of a drive parameter for simulations ids (default all): scalar, (n,)
+        one per simulation, or (n, k) one per actuator; from the next step. The drive
+        checks them (ValueError naming what is allowed)."""
+        field_name, idx = self._slot(param)
         sel = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=int)
-        p = check_supply_pressure(self.model, pressure_pa)
+        p = self.drive.check(self.model, param, values)
         if p.ndim == 1:
             p = p[:, None]
-        state = self.batch.bind("plugin_state")
-        state[np.ix_(sel, self._supply_adr)] = np.broadcast_to(p, (len(sel), len(self._supply_adr)))
+        state = self.batch.bind(field_name)
+        state[np.ix_(sel, idx)] = np.broadcast_to(p, (len(sel), len(idx)))
+
+    def _slot(self, param: str) -> tuple[str, np.ndarray]:
+        if param not in self._slots:
+            allowed = ", ".join(self._slots) or "none"
+            raise KeyError(f"drive parameter {param!r}: the {self.drive.name} drive has {allowed}")
+        return self._slots[param]
 
     def set_payload_mass(self, mass_kg) -> None:
         """Payload mass per simulation (kg), inertia scaled with it; runs set_const."""
@@ -332,8 +348,8 @@ class Simulator:
     def reset(
         self, arm_qpos, params: PlantParams | None = None, payload_at: Sequence[float] | None = None
     ) -> None:
-        """All simulations at rest at arm_qpos (rad) with pressures that hold the arm (per
-        simulation, from its payload mass and supply pressure). The payload is held on the
+        """All simulations at rest at arm_qpos (rad) with the actuator states that hold the
+        arm (per simulation, from its payload mass and drive parameters). The payload is held on the
         flange (rigidly or by the weld, per `hold`), or, with payload_at (m, world), released
         and resting there (for pick-up)."""
         self.batch.reset(keyframe=self.model.key("home").id)
@@ -346,16 +362,17 @@ class Simulator:
             self.batch.expand("eq_data")[:, self.weld] = self.model.eq_data[self.weld]
         if params is not None:
             self.set_payload_mass(params.payload_mass)
-            if params.supply_pressure is not None:
-                self.set_supply_pressure(params.supply_pressure)
-                self.nominal_supply = self.supply_pressure.copy()
+            for p, v in params.drive.items():
+                self.set_drive_param(p, v)
+                self.nominal[p] = self.drive_param(p).copy()
         masses = self.payload_mass()
-        supply = self.supply_pressure.copy()
+        live = {p: self.drive_param(p) for p in self._slots}
         qpos, act = self.batch.bind("qpos"), self.batch.bind("act")
         ctrl = self.batch.bind("ctrl")
         cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for i in range(self.nsim):
-            key = (float(masses[i]), *map(float, supply[i]))
+            values = {p: v[i] for p, v in live.items()}
+            key = (float(masses[i]), *(float(x) for v in values.values() for x in v))
             if key not in cache:
                 model = self.batch.get_model(i) if self._per_sim_model else self.model
                 d = self._scratch
@@ -363,9 +380,9 @@ class Simulator:
                 if payload_at is not None:
                     d.eq_active[self.weld] = 0
                     d.joint("payload_free").qpos = (*payload_at, 1.0, 0.0, 0.0, 0.0)
-                set_arm_pose(model, d, arm_qpos)
-                d.act[:] = hold_pressures(model, d, supply=supply[i])
-                cache[key] = (d.qpos.copy(), d.act.copy(), holding_ctrl(model, d))
+                set_arm_pose(model, d, arm_qpos, self.drive)
+                d.act[:] = self.drive.rest_act(model, d, values)
+                cache[key] = (d.qpos.copy(), d.act.copy(), self.drive.holding_ctrl(model, d))
             qpos[i], act[i], ctrl[i] = cache[key]
         if payload_at is not None:
             self.payload_drop()
@@ -378,18 +395,18 @@ class Simulator:
         self.problems = []
 
     def arm_qpos(self) -> np.ndarray:
-        """Joint positions (rad), (nsim, 3)."""
+        """Joint positions (rad), (nsim, njoint)."""
         return self._qpos[:, self._arm_q].copy()
 
     def arm_qvel(self) -> np.ndarray:
-        """Joint velocities (rad/s), (nsim, 3)."""
+        """Joint velocities (rad/s), (nsim, njoint)."""
         return self.batch.bind("qvel")[:, self.arm_dof_adr]
 
     # --- stepping ----------------------------------------------------------------------
 
     def rollout(self, control: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every simulation by control.shape[1] physics steps with the controls
-        control (nsim, nstep, nu) (valve currents; times `command_scale` if set). Returns
+        control (nsim, nstep, nu) (ctrl itself, or times `command_scale` if set). Returns
         the records of `self.record` (RECORD unless `record_also` added fields),
         (nsim, nstep, ...), in buffers reused by the next call of the same length (copy to
         keep)."""
@@ -457,7 +474,7 @@ class Simulator:
         `problems`)."""
         sel = np.arange(self.nsim) if ids is None else np.asarray(ids)
         eq_data = self.batch.expand("eq_data")
-        fore = self.model.body("forearm").id
+        fore = self.forearm
         offset = payload_offset(self.model)
         refused, gripped = [], []
         for i in sel:

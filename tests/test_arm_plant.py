@@ -226,7 +226,8 @@ def test_contact_pruning_leaves_the_physics_unchanged():
     drop onto the floor (held, released, landing) gives the same states bit for bit."""
     import mujoco
 
-    from rimp_arm.model import _fill_home_keyframe, compose
+    from rimp_arm.arm import fill_home_keyframe
+    from rimp_arm.model import HOME_QPOS, compose
     from rimp_arm.sim import Simulator
 
     def all_pairs():
@@ -236,7 +237,7 @@ def test_contact_pruning_leaves_the_physics_unchanged():
                 g.contype = 1
         root.find("geom", "payload_box").conaffinity = 1
         m = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
-        _fill_home_keyframe(m)
+        fill_home_keyframe(m, HOME_QPOS)
         return m
 
     pruned, full = rimp_arm.load_model(payload_mass=60.0), all_pairs()

@@ -4,6 +4,7 @@ against runs at a 4x finer step (with the negative control: a cell beyond it dif
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 
 import rimp_arm
 import rimp_arm.model as model_mod
+import rimp_arm.plants.hydraulic.model as hydraulic_model
 from rimp_arm.studies.boundary import RESOLVED_OMEGA_H, boundary_frequency, judge_nyquist
 
 
@@ -65,14 +67,14 @@ def _omega_h(scale: float, kg: float) -> float:
 
 def _within(scale: float, monkeypatch, timestep: float | None) -> np.ndarray:
     if timestep is not None:
-        compiled = model_mod._compiled
+        compiled = hydraulic_model._compiled
 
         def finer(*a, **k):
-            m = compiled(*a, **k)
+            m = copy.copy(compiled(*a, **k))  # the cached model stays as it is
             m.opt.timestep = timestep
             return m
 
-        monkeypatch.setattr(model_mod, "_compiled", finer)
+        monkeypatch.setattr(hydraulic_model, "_compiled", finer)
     r = rimp_arm.run(
         "pressure_drop",
         controller="sampled_proportional",

@@ -179,8 +179,8 @@ def test_batch_identical_and_per_sim_params():
     for i in range(1, 4):
         np.testing.assert_array_equal(q[0], q[i])
     params = PlantParams(
-        supply_pressure=np.array([14e6, 14e6 * 0.8, 14e6, 14e6]),
         payload_mass=np.array([20.0, 20.0, 40.0, 20.0]),
+        drive={"supply_pressure": np.array([14e6, 14e6 * 0.8, 14e6, 14e6])},
     )
     sim.reset(rimp_arm.model.HOME_QPOS, params)  # balanced with each simulation's plant
     assert sim.payload_mass().tolist() == [20.0, 20.0, 40.0, 20.0]
@@ -195,9 +195,9 @@ def test_reset_clears_supply_override():
     model = rimp_arm.load_model()
     sim = Simulator(model, nsim=2)
     sim.reset(rimp_arm.model.HOME_QPOS)
-    sim.set_supply_pressure(1e6)
+    sim.set_drive_param("supply_pressure", 1e6)
     sim.reset(rimp_arm.model.HOME_QPOS)
-    np.testing.assert_allclose(sim.supply_pressure, 14e6)
+    np.testing.assert_allclose(sim.drive_param("supply_pressure"), 14e6)
 
 
 # --- reference paths -----------------------------------------------------------------------

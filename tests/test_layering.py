@@ -48,9 +48,10 @@ ROOT = Path(__file__).resolve().parent.parent  # the source tree: what the layer
 #: lowest first; a module may import its own layer and those below, never one above
 LAYERS: list[tuple[str, set[str]]] = [
     ("base", {"errors", "files", "identify", "_version", "_plugin", "controllers"}),
-    ("model", {"model", "reference", "dynamics"}),
+    ("arm", {"arm", "reference", "dynamics"}),  # what every arm model has, any drive
     ("simulator", {"sim"}),
-    ("plants", {"plants"}),
+    ("plants", {"plants"}),  # each arm's composition, drives, events and statics
+    ("model", {"model"}),  # load_model by name, and the names re-exported since 0.1
     ("config", {"config"}),
     ("engine", {"engine", "env"}),
     ("logs", {"logs"}),
@@ -163,10 +164,10 @@ def test_no_import_runs_up_a_layer_and_no_circles():
 def test_layer_checks_can_fail():
     """Negative controls: a function-level import up a layer is seen, and reported; a
     circle is found."""
-    mods = {"rimp_arm.sim", "rimp_arm.cli", "rimp_arm.model"}
-    src = "def f():\n    from rimp_arm.cli import main\n    import rimp_arm.model as m\n"
+    mods = {"rimp_arm.sim", "rimp_arm.cli", "rimp_arm.arm"}
+    src = "def f():\n    from rimp_arm.cli import main\n    import rimp_arm.arm as m\n"
     seen = module_imports("rimp_arm.sim", src, mods)
-    assert seen == {"rimp_arm.cli", "rimp_arm.model"}
+    assert seen == {"rimp_arm.cli", "rimp_arm.arm"}
     assert upward({"rimp_arm.sim": seen}) == [("rimp_arm.sim", "rimp_arm.cli")]
     loop = {
         "rimp_arm.a": {"rimp_arm.b"},

@@ -230,14 +230,18 @@ def test_mcap_frames_scene_controller_events(logged):
 def test_protopack_matches_protobuf_runtime():
     """The numpy encoder gives messages the protobuf runtime reads back exactly, at any
     timestamp (the 5-byte varints included)."""
-    layout = protopack.joint_states_layout(["a", "bb", "ccc"])
+    from rimp_arm.plants import HydraulicArm
+
+    fields = protopack.joint_fields(HydraulicArm)
+    schema = HydraulicArm.joint_states_schema
+    layout = protopack.joint_states_layout(["a", "bb", "ccc"], fields)
     ns = np.array([0, 1, 999_999_999, 1_000_000_000, 9_000_000_000_123_456_789])  # ~285 years
     rng = np.random.default_rng(0)
     values = protopack.timestamp_values(ns)
     for j in range(3):
-        for field, _ in protopack.JOINT_FIELDS:
+        for field, _ in fields:
             values[f"{field}{j}"] = rng.normal(size=len(ns))
-    JS = protopack.message_class(protopack.joint_states_schema(), protopack.JOINT_STATES_SCHEMA)
+    JS = protopack.message_class(protopack.joint_states_schema(schema, fields), schema)
     for i, b in enumerate(layout.split(layout.pack(len(ns), values))):
         m = JS.FromString(b)
         assert m.timestamp.seconds * 10**9 + m.timestamp.nanos == ns[i]

@@ -160,7 +160,7 @@ def test_supply_pressure_setters_refuse_bad_values():
             rimp_arm.set_supply_pressure(model, data, bad)
         sim = Simulator(model)
         with pytest.raises(ValueError, match="supply pressure"):
-            sim.set_supply_pressure(bad)
+            sim.set_drive_param("supply_pressure", bad)
     rimp_arm.set_supply_pressure(model, data, 0.8 * 14e6)  # control: a real value is taken
     assert data.plugin_state[rimp_arm.supply_pressure_adr(model)][0] == 0.8 * 14e6
 

@@ -98,7 +98,7 @@ def test_electric_arm_refuses_sizing():
 def test_nominal_gain_follows_the_sized_plant():
     """fixed_p's default K_p is 1/g measured on the plant it runs on: a bigger valve on the
     same cylinder (rated_flow_scale 2) doubles g about, so K_p halves about."""
-    from rimp_arm.plants.hydraulic import nominal_kp
+    from rimp_arm.plants.hydraulic.plant import nominal_kp
 
     base = nominal_kp("rimp1000", None)
     fast = nominal_kp("rimp1000", Sizing(rated_flow_scale=2.0))

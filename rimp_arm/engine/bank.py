@@ -12,7 +12,6 @@ from rimp_arm.config.scenario import (
     Scenario,
 )
 from rimp_arm.controllers import REGISTRY, Controller
-from rimp_arm.model import JOINTS
 from rimp_arm.plants import Plant, get_plant
 from rimp_arm.sim import Simulator
 
@@ -25,9 +24,10 @@ def make_controller(
     c = scn["controller"]
     cls = REGISTRY[c["name"]]
     params = {k: v for k, v in c.items() if k not in ("name", "period")}
+    plant = get_plant(scn["scenario"]["model"])
     if nominal is None and any(p.nominal for p in cls.params.values()):
-        nominal = get_plant(scn["scenario"]["model"]).nominal(scn["plant"])
-    return cls(c["period"], len(JOINTS), lsb, nominal=nominal, **params)
+        nominal = plant.nominal(scn["plant"])
+    return cls(c["period"], len(plant.joints), lsb, nominal=nominal, **params)
 
 
 class ControllerBank(Controller):

@@ -15,7 +15,6 @@ from rimp_arm.config.scenario import (
     Scenario,
 )
 from rimp_arm.controllers import Controller
-from rimp_arm.model import JOINTS
 from rimp_arm.plants import Plant
 from rimp_arm.sim import Simulator
 
@@ -105,6 +104,7 @@ class Metrics:
         self.lsb = ctx.lsb_per_sim[:, None]
         self.scale = None if np.all(ctx.psi_scale == 1.0) else ctx.psi_scale
         self.tool_site = ctx.model.site("tool").id
+        self.joints = ctx.sim.joints
         adr = ctx.sim.arm_qpos_adr
         contiguous = np.array_equal(adr, np.arange(adr[0], adr[0] + len(adr)))
         # a slice where the joints' qpos are contiguous: a view, not a gather
@@ -218,7 +218,7 @@ class Metrics:
                 self.failure[i] = (
                     t,
                     "lost_tracking",
-                    f"an error of {counts[i, j]:.0f} encoder counts ({JOINTS[j]}; bound: "
+                    f"an error of {counts[i, j]:.0f} encoder counts ({self.joints[j]}; bound: "
                     f"1/{round(1 / LOST_TRACKING_REV)} joint revolution, "
                     f"{self.lost_bound[i, j]:g} counts)",
                 )
@@ -292,7 +292,7 @@ class Metrics:
             "joints": {},
             "events": [],
         }
-        for j, name in enumerate(JOINTS):
+        for j, name in enumerate(self.joints):
             e, aft = err[:, :, j], after
             if not whole:  # the samples each simulation owns, flattened (one row)
                 e = e[own[:, :, j]][None]
@@ -323,7 +323,7 @@ class Metrics:
             m["lost_tracking"] = True
             m["problems"].append(
                 f"tracking lost: an error of {worst[j]:.0f} encoder counts at a sampling instant "
-                f"({JOINTS[j]}; bound: 1/{round(1 / LOST_TRACKING_REV)} joint revolution, "
+                f"({self.joints[j]}; bound: 1/{round(1 / LOST_TRACKING_REV)} joint revolution, "
                 f"{bound[j]:g} counts)"
             )
         for i in sel:

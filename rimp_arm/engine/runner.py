@@ -45,7 +45,6 @@ from rimp_arm.engine.results import (  # noqa: F401
     quantise,
 )
 from rimp_arm.engine.sinks import Sink, SinkBase, close_sinks  # noqa: F401
-from rimp_arm.model import JOINTS
 from rimp_arm.plants import get_plant
 from rimp_arm.sim import Simulator, steps_per_period
 
@@ -249,7 +248,7 @@ def _check_first_pickup(scn: Scenario, model: Any, reference: refmod.Reference) 
     reference pose (within GRIP_DISTANCE_M), else the scenario asks for a grip in the air."""
     import mujoco
 
-    from rimp_arm.model import payload_offset
+    from rimp_arm.arm import arm_joints, flange_body, payload_offset
     from rimp_arm.sim import GRIP_DISTANCE_M
 
     for i, ev in sorted(enumerate(scn["events"]), key=lambda p: p[1]["t"]):
@@ -259,11 +258,11 @@ def _check_first_pickup(scn: Scenario, model: Any, reference: refmod.Reference) 
             continue
         d = mujoco.MjData(model)
         q = reference(np.array([ev["t"]]))[0]
-        for name, v in zip(JOINTS, q, strict=True):
+        for name, v in zip(arm_joints(model), q, strict=True):
             d.joint(name).qpos = v
         mujoco.mj_kinematics(model, d)
-        fore = d.body("forearm")
-        grip = fore.xpos + fore.xmat.reshape(3, 3) @ payload_offset(model)
+        f = flange_body(model)
+        grip = d.xpos[f] + d.xmat[f].reshape(3, 3) @ payload_offset(model)
         dist = float(np.linalg.norm(grip - np.asarray(scn["plant"]["payload_start"])))
         if dist > GRIP_DISTANCE_M:
             raise ScenarioError(

@@ -17,8 +17,7 @@ from typing import Any
 import numpy as np
 
 from rimp_arm.logs.geometry import Frames, frames
-from rimp_arm.model import DEFAULT_VARIANT
-from rimp_arm.plants import Plant, get_plant
+from rimp_arm.plants import Plant
 
 #: record fields the sinks need beyond the engine's own (body poses)
 POSE_FIELDS = ("xpos", "xquat")
@@ -51,9 +50,8 @@ class Arm:
     """Where each logged quantity lives in the model's arrays (the plant says which drive
     channels there are)."""
 
-    def __init__(self, model: Any, sim: Any, plant: Plant | None = None) -> None:
-        # without a plant: the one of the model's [scenario] default (the sinks pass theirs)
-        self.plant = plant if plant is not None else get_plant(DEFAULT_VARIANT)
+    def __init__(self, model: Any, sim: Any, plant: Plant) -> None:
+        self.plant = plant
         self.joints = self.plant.joints
         self.channels = self.plant.channels
         self.qpos_adr = np.asarray(sim.arm_qpos_adr)

@@ -185,22 +185,9 @@ def joint_fields(plant: Any) -> tuple[tuple[str, str], ...]:
     )
 
 
-def _hydraulic() -> Any:
-    from rimp_arm.plants.hydraulic import HydraulicArm
-
-    return HydraulicArm
-
-
-JOINT_STATES_SCHEMA = _hydraulic().joint_states_schema
-#: the hydraulic arm's fields (the default of the functions below)
-JOINT_FIELDS = joint_fields(_hydraulic())
-
-
-def joint_states_layout(
-    joints: Sequence[str], fields: Sequence[tuple[str, str]] = JOINT_FIELDS
-) -> Layout:
-    """rimp.HydraulicJointStates with one HydraulicJointState per joint; slots
-    "{field}{j}" for joint index j, plus "sec"/"nsec"."""
+def joint_states_layout(joints: Sequence[str], fields: Sequence[tuple[str, str]]) -> Layout:
+    """A plant's joint-state message (e.g. rimp.HydraulicJointStates), one entry per joint;
+    slots "{field}{j}" for joint index j, plus "sec"/"nsec"."""
     parts: list[Part] = [*timestamp(1)]
     for j, name in enumerate(joints):
         body: list[Part] = [*string(1, name)]
@@ -227,9 +214,7 @@ def _proto_file(name: str) -> tuple[Any, Any]:
 
 
 @functools.cache
-def joint_states_schema(
-    name: str = JOINT_STATES_SCHEMA, fields: Sequence[tuple[str, str]] = JOINT_FIELDS
-) -> bytes:
+def joint_states_schema(name: str, fields: Sequence[tuple[str, str]]) -> bytes:
     """FileDescriptorSet (serialised) of a plant's joint-state message `name` (package
     rimp, e.g. rimp.HydraulicJointStates: repeated <name without the s> joints)."""
     from google.protobuf import descriptor_pb2

@@ -81,13 +81,9 @@ def reachable(url: str, timeout_s: float = 1.0) -> bool:
         return False
 
 
-def blueprint(internals: list[str], plant: Any = None) -> rrb.Blueprint:
-    """3D view beside the error plot, the gains and the plant's first channel group (the
-    pressures of the hydraulic arm); more plots in tabs."""
-    from rimp_arm.model import DEFAULT_VARIANT
-    from rimp_arm.plants import get_plant
-
-    plant = plant if plant is not None else get_plant(DEFAULT_VARIANT)
+def blueprint(internals: list[str], plant: Any) -> rrb.Blueprint:
+    """3D view beside the error plot, the gains and the plant's channel group `plot_group`
+    (the pressures of the hydraulic arm); more plots in tabs."""
     groups: dict[str, list] = {plant.plot_group: []} if plant.plot_group else {}
     for c in plant.channels:
         groups.setdefault(c.group or c.name, []).append(c)

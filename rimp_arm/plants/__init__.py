@@ -1,6 +1,8 @@
 """The plants: the seam every arm implements (`rimp_arm.plants.base`) and the bundled arms,
-one module each. Importing this package registers them in `PLANTS`."""
+one package each (`hydraulic`, `electric`) holding everything that knows its drives.
+Importing this package registers them in `PLANTS`."""
 
+from rimp_arm.plants import hydraulic  # noqa: F401  (registered first: the default arm)
 from rimp_arm.plants.base import (
     PAYLOAD_EVENTS,
     PLANT_ALIASES,

@@ -5,8 +5,10 @@ In the spirit of dm_control's physics/task split and mjlab's one file per actuat
 plant composes and compiles its model, resets a batch to a held pose, names its per-joint
 drive channels with units (logs and plots draw whatever a plant declares), lists the events
 it supports and the [plant] parameters that may differ per simulation. The runner, the
-sinks and the plots ask the plant; adding a plant is one module in `rimp_arm/plants/`
-(registered in `PLANTS`) plus its model files.
+sinks and the plots ask the plant; adding a plant is one package (or module) that
+subclasses `Plant` and registers it (`register`), plus its model files: the bundled ones
+are `rimp_arm.plants.hydraulic` and `rimp_arm.plants.electric`, and tests/test_third_arm.py
+adds a two-joint arm from outside the package.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rimp_arm.errors import ScenarioError
-from rimp_arm.model import ALIASES, JOINTS
 
 if TYPE_CHECKING:
     import mujoco
@@ -97,7 +98,8 @@ class Plant:
 
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
-    joints: ClassVar[tuple[str, ...]] = JOINTS
+    #: the arm's joint names, in model order (`rimp_arm.arm.arm_joints` of its model)
+    joints: ClassVar[tuple[str, ...]] = ()
     #: per-joint channels beyond position, velocity, command and actuator force
     channels: ClassVar[tuple[Channel, ...]] = ()
     #: the events this plant supports, by scenario `type`
@@ -129,9 +131,20 @@ class Plant:
     def check_event(cls, ev: Mapping[str, Any], label: str, data: Mapping[str, Any], where: str):
         """Refuse an event the plant cannot realise (e.g. a supply above the relief valve)."""
 
+    def build(self, **kwargs: Any) -> mujoco.MjModel:
+        """The compiled model (cached per process; a copy) for model keywords, e.g.
+        payload_mass (kg); ValueError naming a keyword the plant does not take."""
+        raise NotImplementedError
+
+    def rigid_model(self, payload_mass: float | None = None) -> mujoco.MjModel:
+        """A torque-driven plant's rigid-body model with its payload (kg; default the
+        nominal one) a rigid part of the flange, the nominal model of centralised baselines
+        (`rimp_arm.dynamics.ArmDynamics`); qpos is the arm's joints only."""
+        raise NotImplementedError(f"the {self.name!r} plant has no rigid-body model")
+
     def load_model(self, plant: Mapping[str, Any]) -> mujoco.MjModel:
         """Compile the model for a scenario's validated [plant] table."""
-        raise NotImplementedError
+        return self.build(payload_mass=plant.get("payload_mass"))
 
     def reset(
         self,
@@ -141,19 +154,20 @@ class Plant:
         payload_at: Sequence[float] | None,
     ) -> None:
         """Every simulation at rest at arm_qpos (rad), held there, with its own values of
-        `per_sim_params` (key -> (nsim,) array): payload mass (kg), and supply pressure (Pa)
-        where the plant has one; the compiled values where a key is not given."""
+        `per_sim_params` (key -> (nsim,) array): payload mass (kg), and the drive's
+        parameters (`sim.drive.params`, e.g. a supply pressure in Pa); the compiled values
+        where a key is not given."""
         from rimp_arm.sim import PlantParams
 
         params = None
         if values:
             mass = values.get("payload_mass", np.full(sim.nsim, sim.model.body_mass[sim.payload]))
-            supply = values.get("supply_pressure")
-            if supply is None and len(sim.compiled_supply):
-                supply = np.full(sim.nsim, sim.compiled_supply[0])
-            params = PlantParams(
-                None if supply is None else np.asarray(supply, float), np.asarray(mass, float)
-            )
+            drive = {
+                p: np.asarray(values[p], float)
+                for p in sim.drive.params
+                if values.get(p) is not None
+            }
+            params = PlantParams(np.asarray(mass, float), drive)
         sim.reset(arm_qpos, params, payload_at=payload_at)
 
     def nominal(self, plant: Mapping[str, Any]) -> dict[str, list[float]]:
@@ -216,8 +230,8 @@ class PayloadLimits:
 
 #: plant name ([scenario] model) -> class; filled by the plant modules as they are imported
 PLANTS: dict[str, type[Plant]] = {}
-#: older names still accepted: "hydraulic" is the default hydraulic arm
-PLANT_ALIASES: dict[str, str] = ALIASES
+#: older names still accepted (a plant adds its own: "hydraulic" is the default hydraulic arm)
+PLANT_ALIASES: dict[str, str] = {}
 
 
 def register(cls: type[Plant]) -> type[Plant]:

@@ -3,7 +3,7 @@ load pressure, the waist's dynamic load, the lowest (and highest) oil-column mod
 path poses. These are the numbers the model README's sizing tables quote (`python
 benchmarks/plant_tables.py` prints them; a test compares the README with them). The
 figures at one pose (load pressure, modes, velocity gains) live with the plant,
-`rimp_arm.plants.hydraulic_analysis`, and are re-exported here.
+`rimp_arm.plants.hydraulic.analysis`, and are re-exported here.
 
 For the waist motor, the load is the torque that gives the path's peak acceleration against
 the joint's inertia and damping (it carries no gravity load).
@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from rimp_arm.model import JOINTS, load_model, set_arm_pose, valve_params
-from rimp_arm.plants.hydraulic_analysis import (  # noqa: F401  (this module's API too)
+from rimp_arm.plants.hydraulic.analysis import (  # noqa: F401  (this module's API too)
     HydraulicMode,
     LoadPressure,
     StepResponse,

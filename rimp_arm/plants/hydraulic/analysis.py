@@ -16,7 +16,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from rimp_arm.model import JOINTS, set_arm_pose, static_actuator_forces, valve_params
+from rimp_arm.arm import set_arm_pose, static_actuator_forces
+from rimp_arm.plants.hydraulic.model import JOINTS
+from rimp_arm.plants.hydraulic.valves import valve_params
 
 
 @dataclass(frozen=True)

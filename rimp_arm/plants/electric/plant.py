@@ -13,13 +13,14 @@ from typing import Any
 import numpy as np
 
 from rimp_arm.errors import ScenarioError
-from rimp_arm.model import (
+from rimp_arm.plants.base import PAYLOAD_EVENTS, PayloadLimits, Plant, register
+from rimp_arm.plants.electric.model import (
     ELECTRIC_PAYLOAD_HALF_SIZE_M,
     ELECTRIC_RATED_PAYLOAD_KG,
-    Sizing,
     load_model,
+    rigid_payload_model,
 )
-from rimp_arm.plants.base import PAYLOAD_EVENTS, PayloadLimits, Plant, register
+from rimp_arm.plants.hydraulic.model import Sizing
 
 #: the payload: up to 3 x the rated 2.5 kg; a released one starts within 1.2 m of the waist
 PAYLOAD = PayloadLimits(ELECTRIC_RATED_PAYLOAD_KG, ELECTRIC_PAYLOAD_HALF_SIZE_M[2], 1.2, 1.5)
@@ -28,6 +29,7 @@ PAYLOAD = PayloadLimits(ELECTRIC_RATED_PAYLOAD_KG, ELECTRIC_PAYLOAD_HALF_SIZE_M[
 @register
 class ElectricArm(Plant):
     name = "electric"
+    joints = ("waist", "shoulder", "elbow")
     description = "IRb-60-class arm proxy: PUMA 560 joints 1-3, d-c motors through gears"
     events = PAYLOAD_EVENTS
     per_sim_params = ("payload_mass",)
@@ -52,8 +54,16 @@ class ElectricArm(Plant):
                 )
         PAYLOAD.check(plant, where)
 
-    def load_model(self, plant: Mapping[str, Any]):
-        return load_model(self.name, payload_mass=plant.get("payload_mass"))
+    def build(self, **kwargs: Any):
+        if kwargs.pop("supply_pressure", None) is not None:
+            raise ValueError("supply_pressure: the electric arm has no hydraulic supply")
+        if kwargs.pop("sizing", None) is not None:
+            raise ValueError("sizing: the electric arm has no hydraulic actuators")
+        return load_model(self.name, **kwargs)
+
+    def rigid_model(self, payload_mass: float | None = None):
+        kwargs = {} if payload_mass is None else {"payload_mass": payload_mass}
+        return rigid_payload_model(**kwargs, variant=self.name)
 
     def psi_scale(self, model: Any) -> np.ndarray:
         # encoders on the motor shafts: psi = gear x joint angle

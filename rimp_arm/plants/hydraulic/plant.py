@@ -2,7 +2,7 @@
 plants: `rimp1000`, the paper's arm (the default), and `rimp1000_rated60`, the soft arm sized
 for a 60 kg payload at 48-50 % load pressure. Channels spool, p_A, p_B; events payload drop /
 pick-up and supply-pressure steps; payload mass and supply pressure per simulation; the
-actuator sizing (`rimp_arm.model.Sizing`) per scenario."""
+actuator sizing (`Sizing`) per scenario."""
 
 from __future__ import annotations
 
@@ -14,16 +14,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from rimp_arm.errors import ScenarioError
-from rimp_arm.model import (
-    JOINTS,
-    PAYLOAD_HALF_SIZE_M,
-    RATED_PAYLOAD,
-    Sizing,
-    load_model,
-    valve_params,
-)
 from rimp_arm.plants.base import (
     PAYLOAD_EVENTS,
+    PLANT_ALIASES,
     Channel,
     EventKey,
     EventType,
@@ -31,16 +24,25 @@ from rimp_arm.plants.base import (
     Plant,
     register,
 )
+from rimp_arm.plants.hydraulic.model import (
+    DEFAULT_VARIANT,
+    JOINTS,
+    PAYLOAD_HALF_SIZE_M,
+    RATED_PAYLOAD,
+    Sizing,
+    load_model,
+)
+from rimp_arm.plants.hydraulic.valves import valve_params
 from rimp_arm.sim import Simulator
 
 
 def _supply_step(sim: Simulator, ev: Mapping[str, Any], ids: np.ndarray) -> None:
     # a factor of each simulation's own nominal supply
-    sim.set_supply_pressure(ev["scale"] * sim.nominal_supply[ids], ids)
+    sim.set_drive_param("supply_pressure", ev["scale"] * sim.nominal["supply_pressure"][ids], ids)
 
 
 def _describe_supply(ev: Mapping[str, Any], t: float, sim: Simulator, i: int) -> str:
-    p = ev["scale"] * np.asarray(sim.nominal_supply[i], dtype=float)
+    p = ev["scale"] * np.asarray(sim.nominal["supply_pressure"][i], dtype=float)
     mpa = "/".join(f"{x / 1e6:.2f}" for x in np.unique(np.round(p, 3)))
     return f"t = {t:.3f} s: supply pressure x{ev['scale']:g} ({mpa} MPa)"
 
@@ -75,9 +77,9 @@ def sizing_of(plant: Mapping[str, Any]) -> Sizing | None:
 def nominal_kp(variant: str, sizing: Sizing | None) -> tuple[float, ...]:
     """1/(velocity gain of model (5)) per joint (unit current per rad/s): the inverse of the
     mean of the +0.3 and -0.3 valve-current step gains at `home` with the default payload
-    and supply (`hydraulic_analysis.velocity_gains`), 4 significant digits. The nominal plant
+    and supply (`analysis.velocity_gains`), 4 significant digits. The nominal plant
     that fixed-gain laws are tuned for and adaptive ones start from."""
-    from rimp_arm.plants.hydraulic_analysis import velocity_gains
+    from rimp_arm.plants.hydraulic.analysis import velocity_gains
 
     g = velocity_gains(load_model(variant, sizing=sizing), currents=(0.3, -0.3))
     out = []
@@ -89,7 +91,8 @@ def nominal_kp(variant: str, sizing: Sizing | None) -> tuple[float, ...]:
 
 @register
 class HydraulicArm(Plant):
-    name = "rimp1000"
+    name = DEFAULT_VARIANT
+    joints = JOINTS
     description = (
         "the paper's RIMP-1000: stiff servo-valve driven cylinders and waist motor "
         "(J/g <= 2 ms, oil-column modes >= 25 Hz)"
@@ -145,6 +148,9 @@ class HydraulicArm(Plant):
                 f"valve opens at {relief:g} Pa, the supply is {supply:g} Pa), got {ev['scale']!r}"
             )
 
+    def build(self, **kwargs: Any):
+        return load_model(self.name, **kwargs)
+
     def load_model(self, plant: Mapping[str, Any]):
         return load_model(
             self.name,
@@ -165,3 +171,7 @@ class RatedSixtyArm(HydraulicArm):
         "(J/g 4-62 ms, oil-column modes 4.4-10 Hz: where the sampled laws stop holding)"
     )
     payload: ClassVar[PayloadLimits] = PAYLOAD_RATED60
+
+
+#: the default hydraulic arm's older name
+PLANT_ALIASES["hydraulic"] = DEFAULT_VARIANT
