@@ -17,7 +17,7 @@ from typing import Any
 
 from rimp_arm.controllers import REGISTRY, validate_params
 from rimp_arm.errors import ScenarioError
-from rimp_arm.model import DEFAULT_VARIANT, Sizing, physics_timestep
+from rimp_arm.model import DEFAULT_VARIANT, physics_timestep
 from rimp_arm.plants import PLANT_ALIASES, PLANTS
 from rimp_arm.reference import REFERENCE_TYPES
 
@@ -98,10 +98,6 @@ def _times(v: Any) -> bool:
     return isinstance(v, list) and 2 <= len(v) <= 10_000 and all(within(x) for x in v)
 
 
-def _sizing_check(key: str) -> Callable[[Any], bool]:
-    return lambda v: Sizing.allows(key, v)
-
-
 def _choice(*options: str):
     return lambda v: isinstance(v, str) and v in options
 
@@ -134,11 +130,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "nsim": Key(_int(1, 100_000), "an integer in 1..100000", 1),
     },
     "plant": {
-        # the model's own range is checked by its plant (Plant.check)
-        "supply_pressure": Key(_num(0.0), "a pressure in Pa > 0", None),
+        # the keys of every arm; a plant adds its own (Plant.keys: the hydraulic arms' supply
+        # pressure and actuator sizing), and checks the model's own ranges (Plant.check)
         "payload_mass": Key(_num(0.0), "a mass in kg > 0", None),
-        # actuator sizing relative to the model file (hydraulic arms; rimp_arm.model.Sizing)
-        **{k: Key(_sizing_check(k), allowed, None) for k, allowed in Sizing.KEYS.items()},
         "encoder_bits": Key(_int(4, 24), "an integer in 4..24 (bits per revolution)", 12),
         "payload_attached": Key(lambda v: isinstance(v, bool), "true or false", True),
         "payload_start": Key(
@@ -382,6 +376,24 @@ def _err(where: str, key: str, allowed: str, value: Any = None, got: bool = True
     return ScenarioError(f"{where}: {key}: must be {allowed}{tail}")
 
 
+def plant_keys(model: str) -> dict[str, Key]:
+    """The [plant] keys of `model`: those of every arm and the plant's own (`Plant.keys`)."""
+    own = {k: Key(spec.check, spec.allowed, None) for k, spec in PLANTS[model].keys.items()}
+    return {**SCHEMA["plant"], **own}
+
+
+def _other_plants_key(where: str, key: str, model: str) -> None:
+    """Refuse a [plant] key that belongs to other arms only, naming them."""
+    owners = [name for name, p in PLANTS.items() if key in p.keys]
+    if owners:
+        what = PLANTS[owners[0]].keys[key].allowed
+        raise ScenarioError(
+            f"{where}: [plant].{key}: the {model} arm has no such parameter ({what}, a key of "
+            + ", ".join(f'model = "{o}"' for o in owners)
+            + "); allowed: leave it out"
+        )
+
+
 def validate(
     raw: dict[str, Any], where: str, text: str = "", timestep: float | None = None
 ) -> Scenario:
@@ -399,6 +411,10 @@ def validate(
         table = raw.get(section, {})
         if not isinstance(table, dict):
             raise ScenarioError(f"{where}: [{section}] must be a table")
+        if section == "plant":
+            model = data["scenario"]["model"]
+            data["scenario"]["model"] = PLANT_ALIASES.get(model, model)
+            keys = plant_keys(data["scenario"]["model"])
         out: dict[str, Any] = {}
         for key, value in table.items():
             spec = keys.get(key)
@@ -406,6 +422,8 @@ def validate(
                 if section == "controller":
                     out[key] = value  # a law parameter, checked against the law below
                     continue
+                if section == "plant":
+                    _other_plants_key(where, key, data["scenario"]["model"])
                 raise ScenarioError(
                     f"{where}: [{section}].{key}: unknown key; allowed: {', '.join(keys)}"
                 )
@@ -419,9 +437,9 @@ def validate(
                 out[key] = spec.default
         data[section] = out
 
-    data["scenario"]["model"] = PLANT_ALIASES.get(
-        data["scenario"]["model"], data["scenario"]["model"]
-    )
+    for other in PLANTS.values():  # every arm's keys present: readers need not ask which
+        for key in other.keys:
+            data["plant"].setdefault(key, None)
     plant = data["plant"]
     if not plant["payload_attached"] and plant["payload_start"] is None:
         raise ScenarioError(
@@ -457,7 +475,9 @@ def validate(
     ctrl = data["controller"]
     cls = REGISTRY[ctrl["name"]]
     law_params = {k: v for k, v in ctrl.items() if k not in SCHEMA["controller"]}
-    problems = validate_params(cls, law_params, njoint=3)
+    problems = validate_params(
+        cls, law_params, njoint=len(PLANTS[data["scenario"]["model"]].joints)
+    )
     if problems:
         raise ScenarioError(f"{where}: [controller].{problems[0]}")
     model = data["scenario"]["model"]

@@ -45,7 +45,8 @@ class Channel:
 
 @dataclass(frozen=True)
 class EventKey:
-    """An event key beyond `t` and `type`: a check and the text of what is allowed."""
+    """A key of an event (beyond `t` and `type`) or of a plant's [plant] table: a check and
+    the text of what is allowed."""
 
     check: Callable[[Any], bool]
     allowed: str
@@ -102,6 +103,9 @@ class Plant:
     joints: ClassVar[tuple[str, ...]] = ()
     #: per-joint channels beyond position, velocity, command and actuator force
     channels: ClassVar[tuple[Channel, ...]] = ()
+    #: [plant] keys of this arm beyond those of every arm (payload_mass, encoder_bits,
+    #: payload_attached, payload_start): name -> check and what is allowed
+    keys: ClassVar[Mapping[str, EventKey]] = {}
     #: the events this plant supports, by scenario `type`
     events: ClassVar[Mapping[str, EventType]] = PAYLOAD_EVENTS
     #: [plant] keys whose value may differ per simulation of one batch

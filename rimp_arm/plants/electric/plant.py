@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from rimp_arm.errors import ScenarioError
 from rimp_arm.plants.base import PAYLOAD_EVENTS, PayloadLimits, Plant, register
 from rimp_arm.plants.electric.model import (
     ELECTRIC_PAYLOAD_HALF_SIZE_M,
@@ -20,7 +19,6 @@ from rimp_arm.plants.electric.model import (
     load_model,
     rigid_payload_model,
 )
-from rimp_arm.plants.hydraulic.model import Sizing
 
 #: the payload: up to 3 x the rated 2.5 kg; a released one starts within 1.2 m of the waist
 PAYLOAD = PayloadLimits(ELECTRIC_RATED_PAYLOAD_KG, ELECTRIC_PAYLOAD_HALF_SIZE_M[2], 1.2, 1.5)
@@ -41,17 +39,6 @@ class ElectricArm(Plant):
     @classmethod
     def check(cls, data: Mapping[str, Any], where: str) -> None:
         plant = data["plant"]
-        if plant["supply_pressure"] is not None:
-            raise ScenarioError(
-                f"{where}: [plant].supply_pressure: the electric arm has no hydraulic supply; "
-                'allowed: leave it out (model = "rimp1000" has one)'
-            )
-        for key in Sizing.KEYS:
-            if plant.get(key) is not None:
-                raise ScenarioError(
-                    f"{where}: [plant].{key}: the electric arm has no hydraulic actuators to "
-                    'size; allowed: leave it out (model = "rimp1000" or "rimp1000_rated60")'
-                )
         PAYLOAD.check(plant, where)
 
     def build(self, **kwargs: Any):

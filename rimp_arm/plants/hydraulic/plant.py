@@ -115,6 +115,15 @@ class HydraulicArm(Plant):
             color="tab:gray",
         ),
     }
+    keys = {
+        # the model's own range is checked by `check` (up to the relief setting)
+        "supply_pressure": EventKey(_positive, "a pressure in Pa > 0", required=False),
+        # actuator sizing relative to the model file (`Sizing`)
+        **{
+            k: EventKey(functools.partial(Sizing.allows, k), allowed, required=False)
+            for k, allowed in Sizing.KEYS.items()
+        },
+    }
     per_sim_params = ("payload_mass", "supply_pressure")
     model_params = tuple(Sizing.KEYS)
     command = ("valve_current", "servo-valve current, normalised to [-1, 1]")
