@@ -113,7 +113,10 @@ def test_non_spr_h_is_refused_with_exit_2():
 
 
 def test_bad_combinations_name_the_key():
-    with pytest.raises(ScenarioError, match=r"supply_pressure: the electric arm has no such parameter.*model = .rimp1000"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"supply_pressure: the electric arm has no such parameter.*model = .rimp1000",
+    ):
         load_for_run("electric_painting_line", {"plant.supply_pressure": 14e6}, None)
     with pytest.raises(ScenarioError, match=r"\[controller\].name: computed_torque .*electric"):
         load_for_run("painting_line", {}, "computed_torque")

@@ -88,3 +88,20 @@ def test_events_keep_their_index_when_a_simulation_reorders_them():
         assert cols["events.0.type"] == "payload_drop" and cols["events.0.t"] == t0
     # the pooled event entry lists each simulation's time of the same event
     assert res.metrics["events"][0]["t"] == [4.0, 8.0]
+
+
+def test_a_run_that_loses_tracking_reports_its_own_time_and_tool_path():
+    """Its figures cover the samples up to the loss, even within the first 1000-row block
+    (they read 0.0 s and 0.0 mm before: the block's rows were dropped with the failure)."""
+    import rimp_arm
+
+    weak = rimp_arm.run("electric_waist_swing", controller="analog_pd", controller__kp=0.001)
+    m = weak.metrics
+    assert m["lost_tracking"] and not m["diverged"]
+    t_lost = weak.t[np.isfinite(weak.err_lsb[0, :, 0])][-1]
+    assert abs(m["sim_time_s"] - t_lost) < 1e-9
+    assert 0.1 < m["sim_time_s"] < 1.0
+    assert m["tool_path_rms_mm"] > 50.0  # the arm fell a long way from the path
+    # control: the shipped gain tracks the whole run
+    ok = rimp_arm.run("electric_waist_swing", controller="analog_pd").metrics
+    assert not ok["lost_tracking"] and ok["sim_time_s"] == 8.0

@@ -86,10 +86,13 @@ def _nonzero_vec(v: Any) -> bool:
 
 
 def _points(v: Any) -> bool:
+    # one length for all; that it is the arm's joint count is checked once the model is known
     return (
         isinstance(v, list)
         and 2 <= len(v) <= 10_000
-        and all(isinstance(p, list) and _vec(3, MAX_JOINT_RAD)(p) for p in v)
+        and isinstance(v[0], list)
+        and 1 <= len(v[0]) <= 64
+        and all(isinstance(p, list) and _vec(len(v[0]), MAX_JOINT_RAD)(p) for p in v)
     )
 
 
@@ -110,6 +113,16 @@ def _str(v: Any) -> bool:
     return isinstance(v, str) and v != ""
 
 
+def _model_key() -> Key:
+    """[scenario].model: a registered plant (a plant registered later is one too)."""
+    return Key(
+        lambda v: isinstance(v, str) and (v in PLANTS or v in PLANT_ALIASES),
+        " | ".join(f'"{n}"' for n in PLANTS)
+        + "".join(f' (alias "{a}" = "{n}")' for a, n in PLANT_ALIASES.items()),
+        DEFAULT_VARIANT,
+    )
+
+
 SCHEMA: dict[str, dict[str, Key]] = {
     "scenario": {
         "name": Key(_str, "a non-empty string", required=True),
@@ -119,12 +132,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
             f"a number of seconds in (0, {MAX_DURATION_S:g}]",
             required=True,
         ),
-        "model": Key(
-            _member({**PLANTS, **PLANT_ALIASES}),
-            " | ".join(f'"{n}"' for n in PLANTS)
-            + "".join(f' (alias "{a}" = "{n}")' for a, n in PLANT_ALIASES.items()),
-            DEFAULT_VARIANT,
-        ),
+        "model": _model_key(),
         # the only random choice of a run: the excitation of `rimp-arm identify`
         "seed": Key(_int(0, 2**63 - 1), "an integer >= 0", 0),
         "nsim": Key(_int(1, 100_000), "an integer in 1..100000", 1),
@@ -156,7 +164,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
         "waypoints": Key(
             _points,
-            "a list of [waist, shoulder, elbow] (rad, each within +-10), one per time",
+            "a list of joint positions [waist, shoulder, elbow] (rad, each within +-10; the "
+            "arm's joints in model order), one per time",
             None,
         ),
         # cartesian_line
@@ -398,6 +407,7 @@ def validate(
     raw: dict[str, Any], where: str, text: str = "", timestep: float | None = None
 ) -> Scenario:
     raw = copy.deepcopy(raw)
+    SCHEMA["scenario"]["model"] = _model_key()  # the plants registered by now
     data: dict[str, Any] = {}
     allowed_sections = [*SCHEMA, "events"]
     for section in raw:
@@ -470,6 +480,13 @@ def validate(
             raise ScenarioError(
                 f"{where}: [reference].waypoints: must have one point per time "
                 f"({len(t)}), got {len(ref['waypoints'])}"
+            )
+        joints = PLANTS[data["scenario"]["model"]].joints
+        if len(ref["waypoints"][0]) != len(joints):
+            raise ScenarioError(
+                f"{where}: [reference].waypoints: each point must be [{', '.join(joints)}] "
+                f"(rad, the {data['scenario']['model']} arm's joints), got "
+                f"{_shown(ref['waypoints'][0])}"
             )
 
     ctrl = data["controller"]

@@ -27,16 +27,19 @@ from rimp_arm.plants import get_plant
 _REFERENCES: dict[tuple, refmod.Reference] = {}
 
 
-def build_reference(scn: Scenario, geometry: refmod.ArmGeometry) -> refmod.Reference:
+def build_reference(
+    scn: Scenario, geometry: refmod.ArmGeometry | refmod.ChainKinematics
+) -> refmod.Reference:
     r = scn["reference"]
-    key = (
-        repr(sorted(r.items())),
-        *(
-            tuple(np.atleast_1d(getattr(geometry, f)).tolist())
-            for f in geometry.__dataclass_fields__
-        ),
-    )
-    ref = _REFERENCES.get(key)
+    # a closed-form geometry is its numbers (cached by them); another arm's is its model
+    fields = getattr(geometry, "__dataclass_fields__", None)
+    key = None
+    if fields is not None:
+        key = (
+            repr(sorted(r.items())),
+            *(tuple(np.atleast_1d(getattr(geometry, f)).tolist()) for f in fields),
+        )
+    ref = _REFERENCES.get(key) if key is not None else None
     if ref is not None:
         return ref
     try:
@@ -45,7 +48,8 @@ def build_reference(scn: Scenario, geometry: refmod.ArmGeometry) -> refmod.Refer
         raise ScenarioError(f"{scn.path}: [reference]: {exc}") from None
     if len(_REFERENCES) >= 64:
         _REFERENCES.clear()
-    _REFERENCES[key] = ref
+    if key is not None:
+        _REFERENCES[key] = ref
     return ref
 
 

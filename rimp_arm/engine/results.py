@@ -35,7 +35,7 @@ class RunContext:
     plant: Plant = None  # type: ignore[assignment]
     scenarios: list[Scenario] = field(default_factory=list)
     lsb_per_sim: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: psi per joint angle (3,): the gear ratio where the encoder is on a motor shaft
+    #: psi per joint angle (njoint,): the gear ratio where the encoder is on a motor shaft
     psi_scale: np.ndarray = field(default_factory=lambda: np.ones(3))
 
 
@@ -43,10 +43,10 @@ class RunContext:
 class RunResult:
     """Metrics and the arrays at sampling instants (for notebooks).
 
-    t: (K,) sampling instants t_k (s), k = 1..K; ref, psi: (nsim, K, 3) reference and
+    t: (K,) sampling instants t_k (s), k = 1..K; ref, psi: (nsim, K, njoint) reference and
     encoder reading (rad of psi: the joint angle, or the motor-shaft angle where the plant's
-    encoders are on the motors, `Plant.psi_scale`); err_lsb: (nsim, K, 3); internals:
-    name -> (nsim, K, 3), the controller state used over the interval ending at t_k.
+    encoders are on the motors, `Plant.psi_scale`); err_lsb: (nsim, K, njoint); internals:
+    name -> (nsim, K, njoint), the controller state used over the interval ending at t_k.
     metrics pools all simulations (metrics["pooled"] says so when nsim > 1); per_sim[i]
     are simulation i's own metrics, equal to a single run of that simulation's scenario.
     """
@@ -110,13 +110,14 @@ class Metrics:
         # a slice where the joints' qpos are contiguous: a view, not a gather
         self.qadr = slice(int(adr[0]), int(adr[0]) + len(adr)) if contiguous else adr
         self.t = np.empty(nint)
-        self.ref = np.empty((nsim, nint, 3))
-        self.psi = np.empty((nsim, nint, 3))
+        nj = len(self.joints)
+        self.ref = np.empty((nsim, nint, nj))
+        self.psi = np.empty((nsim, nint, nj))
         self.internals: dict[str, np.ndarray] = {}
         self.tool_sq = np.zeros(nsim)
-        self.cont_sq = np.zeros((nsim, 3))
-        self.effort_sq = np.zeros((nsim, 3))
-        self.saturated = np.zeros((nsim, 3))
+        self.cont_sq = np.zeros((nsim, nj))
+        self.effort_sq = np.zeros((nsim, nj))
+        self.saturated = np.zeros((nsim, nj))
         self.nphys = 0
         self.k = 0
         # each simulation runs until it fails (NaN, a MuJoCo warning or error, lost tracking),
@@ -133,10 +134,11 @@ class Metrics:
         # the 1 kHz figures are reduced a block of rows at a time, not per rollout (at a
         # 1 ms period a rollout is one row); the buffers hold up to `rows` rows
         rows = max(1, min(total, 1000))
-        self._buf_q = np.empty((nsim, rows, 3))
-        self._buf_tool = np.empty((nsim, rows, 3))
-        self._buf_u = np.empty((nsim, rows, 3))
+        self._buf_q = np.empty((nsim, rows, nj))
+        self._buf_tool = np.empty((nsim, rows, 3))  # m, world
+        self._buf_u = np.empty((nsim, rows, nj))
         self._fill, self._first = 0, 1
+        self._prev_step = 0  # the physics step of the last sample
         # MuJoCo warnings are checked every simulated second and at the end (the batch stops
         # a simulation whose warnings rise, so nothing runs on; NaN: at every sample)
         self._warn_every = max(1, int(round(1.0 / ctx.controller.period)))
@@ -185,11 +187,26 @@ class Metrics:
         for name, v in state.items():
             self.internals.setdefault(name, np.empty_like(self.ref))[:, k] = v
         self.k = k + 1
-        self._check(k, check_warnings=k % self._warn_every == 0)
+        self._check(k, check_warnings=k % self._warn_every == 0, step=step)
         self.valid_k[self.alive] = k + 1
+        self._prev_step = step
         return bool(self.alive.any())
 
-    def _check(self, k: int, check_warnings: bool) -> None:
+    def _flush_failed(self, i: int, nrow: int) -> None:
+        """Add simulation i's first nrow buffered rows (those it owns before it failed) to
+        its own sums now: the block reduce leaves a failed simulation out, and the others'
+        sums stay as in a batch without it."""
+        if nrow <= 0:
+            return
+        rows = slice(self._first, self._first + nrow)
+        tool, q, u = self._buf_tool[i, :nrow], self._buf_q[i, :nrow], self._buf_u[i, :nrow]
+        self.tool_sq[i] += ((tool - self.tool_grid[rows]) ** 2).sum()
+        self.cont_sq[i] += (((self.r_grid[rows] - q) / self.lsb[i]) ** 2).sum(axis=0)
+        self.effort_sq[i] += (u**2).sum(axis=0)
+        self.saturated[i] += (np.abs(u) >= 1.0).sum(axis=0)
+        self.nphys_sim[i] += nrow
+
+    def _check(self, k: int, check_warnings: bool, step: int) -> None:
         """Find the simulations that failed by sample k: a non-finite reading or a MuJoCo
         error (the sample is not theirs), a MuJoCo warning (checked every second and at
         the end), or an error beyond 1/8 joint revolution (tracking lost; the sample is)."""
@@ -212,7 +229,8 @@ class Metrics:
             i = int(i)
             if bad[i]:
                 self.failure[i] = (t, "diverged", why[i])
-                self.valid_k[i] = k  # sample k is not its own
+                self.valid_k[i] = k  # sample k is not its own, nor its interval's rows
+                self._flush_failed(i, self._fill - (step - self._prev_step))
             else:
                 j = int(np.argmax(counts[i] / self.lost_bound[i]))
                 self.failure[i] = (
@@ -223,12 +241,13 @@ class Metrics:
                     f"{self.lost_bound[i, j]:g} counts)",
                 )
                 self.valid_k[i] = k + 1
+                self._flush_failed(i, self._fill)
             self.alive[i] = False
 
     def result(self, wall: float) -> RunResult:
         self._reduce()
         if self.k:
-            self._check(self.k - 1, check_warnings=True)  # a warning in the last second
+            self._check(self.k - 1, check_warnings=True, step=self._prev_step)  # a warning late
             self.valid_k[self.alive] = self.k
         k = self.k
         t, ref, psi = self.t[:k], self.ref[:, :k], self.psi[:, :k]
@@ -370,7 +389,7 @@ class Metrics:
 
 
 def _window_stats(err: np.ndarray) -> dict[str, Any]:
-    """err: (nsim, n, 3) in LSB -> per-joint figures."""
+    """err: (nsim, n, njoint) in LSB -> per-joint figures."""
     if err.shape[1] == 0:
         return {"n": 0}
     a = np.abs(err)

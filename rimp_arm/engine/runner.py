@@ -174,12 +174,12 @@ class Episode:
         return quantise(q if self.scale is None else q * self.scale, self.lsb)
 
     def velocity(self) -> np.ndarray:
-        """Tachometer reading dpsi/dt at the current sampling instant (rad/s), (nsim, 3)."""
+        """Tachometer reading dpsi/dt at the current sampling instant (rad/s), (nsim, njoint)."""
         v = self.sim.arm_qvel()
         return v if self.scale is None else v * self.scale
 
     def reference(self) -> np.ndarray:
-        """r(t_k + i dt), i = 0..preview: (nsim, 3, 1 + preview) (rad)."""
+        """r(t_k + i dt), i = 0..preview: (nsim, njoint, 1 + preview) (rad)."""
         r = self.r_grid.at(self.k * self.n, self.offsets).T[None]  # one for every simulation
         return np.broadcast_to(r, (self.sim.nsim, *r.shape[1:])) if self.sim.nsim > 1 else r
 
