@@ -113,3 +113,53 @@ def test_its_scenario_is_checked_against_its_joints():
                 "reference.speed": 0.2,
             },
         )
+
+
+def test_an_event_type_is_one_declaration_in_its_plant(tmp_path):
+    """The arm's own motor_weak event: checked, applied, and its keys in the metrics and
+    the sweep columns; a weaker shoulder motor tracks worse after it (negative control:
+    scale 1 changes nothing)."""
+    from rimp_arm.errors import ScenarioError
+    from rimp_arm.studies.sweep import flatten_metrics
+
+    text = Path(SCENARIO).read_text()
+    path = tmp_path / "weak.toml"
+    path.write_text(text + '\n[[events]]\nt = 1.0\ntype = "motor_weak"\njoint = 0\nscale = 0.5\n')
+
+    def weak(scale):
+        return rimp_arm.run(str(path), overrides={"events.1.scale": scale}).metrics
+
+    base, half = weak(1.0), weak(0.3)
+    ev = half["events"][1]
+    assert (ev["type"], ev["joint"], ev["scale"]) == ("motor_weak", 0, 0.3)
+    cols = flatten_metrics(half)
+    assert cols["events.1.joint"] == 0 and cols["events.1.scale"] == 0.3
+    rms = [m["events"][1]["after"]["rms_error_lsb"][0] for m in (base, half)]
+    assert rms[1] > 1.5 * rms[0], rms
+    plain = rimp_arm.run(SCENARIO).metrics
+    assert base["joints"] == plain["joints"]
+    with pytest.raises(ScenarioError, match=r"events.1.joint: must be 0 or 1, got 2"):
+        rimp_arm.run(str(path), overrides={"events.1.joint": 2})
+
+
+def test_a_metric_is_one_declaration():
+    """A per-joint metric declared with joint_metric is in every run's metrics and sweep
+    columns (checked against its definition on the run's own errors)."""
+    from rimp_arm.engine.results import JOINT_METRICS, joint_metric
+    from rimp_arm.studies.sweep import flatten_metrics
+
+    @joint_metric("p90_abs_error_lsb", "90th percentile of |r - psi| (LSB)")
+    def _p90(s):
+        return np.percentile(np.abs(s.e), 90)
+
+    try:
+        res = rimp_arm.run(SCENARIO)
+    finally:
+        del JOINT_METRICS["p90_abs_error_lsb"]
+    for j, name in enumerate(["shoulder", "elbow"]):
+        want = np.percentile(np.abs(res.err_lsb[0, :, j]), 90)
+        assert res.metrics["joints"][name]["p90_abs_error_lsb"] == pytest.approx(want)
+        assert flatten_metrics(res.metrics)[f"joints.{name}.p90_abs_error_lsb"] == pytest.approx(
+            want
+        )
+    assert "p90_abs_error_lsb" not in rimp_arm.run(SCENARIO).metrics["joints"]["elbow"]

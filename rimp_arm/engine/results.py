@@ -316,24 +316,11 @@ class Metrics:
             if not whole:  # the samples each simulation owns, flattened (one row)
                 e = e[own[:, :, j]][None]
                 aft = np.broadcast_to(after, own.shape[:2])[own[:, :, j]]
-            ea = np.abs(e)
-            m["joints"][name] = {
-                "rms_error_lsb": float(np.sqrt((e**2).mean())) if e.size else float("nan"),
-                "max_abs_error_lsb": float(ea.max()) if e.size else float("nan"),
-                "within_1lsb": float((ea <= 1.0).mean()) if e.size else float("nan"),
-                "rms_error_rad": float(np.sqrt((e**2).mean()) * m["lsb_rad"])
-                if e.size
-                else float("nan"),
-                "within_1lsb_after_settle": float((ea[:, aft] <= 1.0).mean())
-                if aft.any()
-                else float("nan"),
-                "max_abs_error_lsb_after_settle": float(ea[:, aft].max())
-                if aft.any()
-                else float("nan"),
-                "rms_error_continuous_lsb": float(np.sqrt(self.cont_sq[sel, j].sum() / nrow)),
-                "rms_current": float(np.sqrt(self.effort_sq[sel, j].sum() / nrow)),
-                "saturation_fraction": float(self.saturated[sel, j].sum() / nrow),
-            }
+            s = JointSamples(
+                e, aft, m["lsb_rad"], self.cont_sq[sel, j].sum(), self.effort_sq[sel, j].sum(),
+                self.saturated[sel, j].sum(), nrow,
+            )  # fmt: skip
+            m["joints"][name] = {key: float(d.fn(s)) for key, d in JOINT_METRICS.items()}
         # 1/8 of a revolution of the joint: of the encoder, times the gear ratio if on a motor
         bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"] * ctx.psi_scale
         worst = np.abs(err).max(axis=(0, 1)) if err.size and own.all() else None
@@ -386,6 +373,92 @@ class Metrics:
                 }
             )
         return m
+
+
+@dataclass(frozen=True)
+class JointSamples:
+    """One joint's own samples, what a per-joint metric is computed from."""
+
+    e: np.ndarray  # (rows, n) error r - psi at the sampling instants (LSB)
+    after: np.ndarray  # (n,) whether each sample is after [metrics].settle
+    lsb_rad: float  # rad per LSB
+    cont_sq: float  # sum over the 1 kHz steps of ((r - psi) / LSB)^2
+    effort_sq: float  # sum over the 1 kHz steps of the command squared
+    saturated: float  # how many 1 kHz steps had |command| >= 1
+    nrow: int  # the 1 kHz steps summed
+
+
+@dataclass(frozen=True)
+class JointMetric:
+    """A per-joint figure: `joints.<joint>.<name>` in the metrics and a sweep column of
+    that name. NaN where it has no samples."""
+
+    name: str
+    doc: str
+    fn: Callable[[JointSamples], float]
+
+
+#: the per-joint metrics, in the order of the metrics file; a new one is one declaration
+#: (`joint_metric`)
+JOINT_METRICS: dict[str, JointMetric] = {}
+
+
+def joint_metric(name: str, doc: str):
+    """Declare a per-joint metric: decorate fn(JointSamples) -> float."""
+
+    def register(fn: Callable[[JointSamples], float]) -> Callable[[JointSamples], float]:
+        JOINT_METRICS[name] = JointMetric(name, doc, fn)
+        return fn
+
+    return register
+
+
+_NAN = float("nan")
+
+
+@joint_metric("rms_error_lsb", "RMS of r - psi at the sampling instants (LSB)")
+def _rms(s: JointSamples) -> float:
+    return np.sqrt((s.e**2).mean()) if s.e.size else _NAN
+
+
+@joint_metric("max_abs_error_lsb", "largest |r - psi| at a sampling instant (LSB)")
+def _max(s: JointSamples) -> float:
+    return np.abs(s.e).max() if s.e.size else _NAN
+
+
+@joint_metric("within_1lsb", "share of sampling instants with |r - psi| <= 1 LSB")
+def _within(s: JointSamples) -> float:
+    return (np.abs(s.e) <= 1.0).mean() if s.e.size else _NAN
+
+
+@joint_metric("rms_error_rad", "RMS of r - psi at the sampling instants (rad)")
+def _rms_rad(s: JointSamples) -> float:
+    return np.sqrt((s.e**2).mean()) * s.lsb_rad if s.e.size else _NAN
+
+
+@joint_metric("within_1lsb_after_settle", "within_1lsb over the samples after settle")
+def _within_after(s: JointSamples) -> float:
+    return (np.abs(s.e[:, s.after]) <= 1.0).mean() if s.after.any() else _NAN
+
+
+@joint_metric("max_abs_error_lsb_after_settle", "max_abs_error_lsb after settle")
+def _max_after(s: JointSamples) -> float:
+    return np.abs(s.e[:, s.after]).max() if s.after.any() else _NAN
+
+
+@joint_metric("rms_error_continuous_lsb", "RMS of r - q over every 1 kHz step (LSB)")
+def _rms_cont(s: JointSamples) -> float:
+    return np.sqrt(s.cont_sq / s.nrow)
+
+
+@joint_metric("rms_current", "RMS of the command over every 1 kHz step (normalised)")
+def _rms_command(s: JointSamples) -> float:
+    return np.sqrt(s.effort_sq / s.nrow)
+
+
+@joint_metric("saturation_fraction", "share of 1 kHz steps with the command at its limit")
+def _saturation(s: JointSamples) -> float:
+    return s.saturated / s.nrow
 
 
 def _window_stats(err: np.ndarray) -> dict[str, Any]:

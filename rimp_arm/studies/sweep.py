@@ -373,7 +373,7 @@ def flatten_metrics(m: Mapping[str, Any]) -> dict[str, Any]:
             out[f"events.{i}.{when}.n"] = w.get("n", 0)
             for k, v in w.items():
                 if k != "n":
-                    for joint, x in zip(JOINTS, v, strict=True):
+                    for joint, x in zip(m["joints"], v, strict=True):
                         out[f"events.{i}.{when}.{k}.{joint}"] = _value(x)
     return out
 

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from rimp_arm.arm import fill_home_keyframe, positive
-from rimp_arm.plants.base import PAYLOAD_EVENTS, PayloadLimits, Plant, register
+from rimp_arm.plants.base import PAYLOAD_EVENTS, EventKey, EventType, PayloadLimits, Plant, register
 
 SCENE_XML = Path(__file__).resolve().parent / "models" / "twolink" / "scene.xml"
 HOME_QPOS = (0.3, -0.9)  # rad: shoulder, elbow
@@ -31,12 +31,36 @@ def _compiled(payload_mass: float | None) -> mujoco.MjModel:
     return model
 
 
+def _weaken(sim, ev, ids) -> None:
+    # a motor that loses part of its torque constant: its gear, per simulation
+    gear = sim.batch.expand("actuator_gear")
+    gear[np.asarray(ids), ev["joint"], 0] *= ev["scale"]
+
+
+#: an event of this arm alone, declared here: its keys are checked by the scenario loader
+#: and reported in the metrics and sweep columns as given
+MOTOR_WEAK = EventType(
+    "motor_weak",
+    "motor `joint` (index) keeps `scale` x its torque",
+    _weaken,
+    lambda ev, t, sim, i: f"t = {t:.3f} s: motor {ev['joint']} at x{ev['scale']:g} torque",
+    keys={
+        "joint": EventKey(lambda v: v in (0, 1) and not isinstance(v, bool), "0 or 1"),
+        "scale": EventKey(
+            lambda v: isinstance(v, int | float) and not isinstance(v, bool) and 0 < v <= 1,
+            "a factor in (0, 1]",
+        ),
+    },
+    color="tab:orange",
+)
+
+
 @register
 class TwoLinkArm(Plant):
     name = "twolink"
     description = "test arm: two links in a vertical plane, direct-drive motors"
     joints = ("shoulder", "elbow")
-    events = PAYLOAD_EVENTS
+    events = {**PAYLOAD_EVENTS, "motor_weak": MOTOR_WEAK}
     command = ("joint_torque", "commanded joint torque, normalised to the peak torque")
     force_doc = "mjData.actuator_force (joint torque, N m)"
     joint_states_schema = "rimp.TwoLinkJointStates"
