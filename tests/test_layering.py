@@ -176,3 +176,42 @@ def test_layer_checks_can_fail():
     }
     assert cycles(loop) == [["rimp_arm.a", "rimp_arm.b", "rimp_arm.c"]]
     assert cycles({"rimp_arm.a": {"rimp_arm.b"}, "rimp_arm.b": set()}) == []
+
+
+# --------------------------------------------------------------------------- the plants
+
+#: the layers that must not know which arms exist: they reach a plant through the seam
+#: (rimp_arm.plants, its base) or by name (rimp_arm.model), never a plant package
+GENERIC = ("rimp_arm.arm", "rimp_arm.sim", "rimp_arm.reference", "rimp_arm.dynamics",
+           "rimp_arm.config", "rimp_arm.engine", "rimp_arm.logs")  # fmt: skip
+PLANT_PACKAGES = ("rimp_arm.plants.hydraulic", "rimp_arm.plants.electric")
+
+
+def plant_leaks(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    return sorted(
+        (a, b)
+        for a, bs in graph.items()
+        if a.startswith(GENERIC)
+        for b in bs
+        if b.startswith(PLANT_PACKAGES)
+    )
+
+
+def test_generic_layers_import_no_plant_package():
+    graph = import_graph()
+    assert any(m.startswith("rimp_arm.plants.hydraulic.") for m in graph)  # they are seen
+    assert plant_leaks(graph) == []
+    # negative control: an engine module importing the valves is reported
+    leak = {"rimp_arm.engine.runner": {"rimp_arm.plants.hydraulic.valves", "rimp_arm.plants"}}
+    assert plant_leaks(leak) == [("rimp_arm.engine.runner", "rimp_arm.plants.hydraulic.valves")]
+
+
+def test_readme_metrics_table_is_the_declarations():
+    import re
+
+    from rimp_arm.engine.results import JOINT_METRICS
+
+    text = (ROOT / "README.md").read_text()
+    section = text.split("### Metrics")[1].split("\n## ")[0]
+    rows = dict(re.findall(r"^\| `(\w+)` \| (.+?) \|$", section, re.M))
+    assert rows == {d.name: d.doc for d in JOINT_METRICS.values()}
