@@ -406,17 +406,34 @@ def _other_plants_key(where: str, key: str, model: str) -> None:
 def validate(
     raw: dict[str, Any], where: str, text: str = "", timestep: float | None = None
 ) -> Scenario:
+    """The scenario file's tables checked in order (each refusal a ScenarioError naming
+    the key and what is allowed), defaults filled in."""
     raw = copy.deepcopy(raw)
     SCHEMA["scenario"]["model"] = _model_key()  # the plants registered by now
-    data: dict[str, Any] = {}
-    allowed_sections = [*SCHEMA, "events"]
+    data = _tables(raw, where)
+    _check_payload_start(data["plant"], where)
+    _check_reference(data, raw, where)
+    if timestep is None:
+        timestep = physics_timestep(data["scenario"]["model"])
+    _check_controller(data, where, timestep)
+    PLANTS[data["scenario"]["model"]].check(data, where)
+    # the file's order: events.N is the same event in --set, in a batch whose simulations
+    # move it, in the metrics and in sweep columns, whatever the times (the schedule sorts)
+    data["events"] = _events(raw.get("events", []), data, where, timestep)
+    return Scenario(path=where, text=text, data=data)
+
+
+def _tables(raw: dict[str, Any], where: str) -> dict[str, Any]:
+    """Every table of SCHEMA: known keys, checked values, defaults; [plant] with the keys
+    of the selected arm (and every arm's keys present, None where not given)."""
     for section in raw:
-        if section not in allowed_sections:
+        if section not in [*SCHEMA, "events"]:
             raise ScenarioError(
                 f"{where}: [{section}]: unknown table; allowed: "
                 + ", ".join(f"[{s}]" for s in SCHEMA)
                 + ", [[events]]"
             )
+    data: dict[str, Any] = {}
     for section, keys in SCHEMA.items():
         table = raw.get(section, {})
         if not isinstance(table, dict):
@@ -425,32 +442,40 @@ def validate(
             model = data["scenario"]["model"]
             data["scenario"]["model"] = PLANT_ALIASES.get(model, model)
             keys = plant_keys(data["scenario"]["model"])
-        out: dict[str, Any] = {}
-        for key, value in table.items():
-            spec = keys.get(key)
-            if spec is None:
-                if section == "controller":
-                    out[key] = value  # a law parameter, checked against the law below
-                    continue
-                if section == "plant":
-                    _other_plants_key(where, key, data["scenario"]["model"])
-                raise ScenarioError(
-                    f"{where}: [{section}].{key}: unknown key; allowed: {', '.join(keys)}"
-                )
-            if not spec.check(value):
-                raise _err(where, f"[{section}].{key}", spec.allowed, value)
-            out[key] = value
-        for key, spec in keys.items():
-            if key not in out:
-                if spec.required:
-                    raise _err(where, f"[{section}].{key}", spec.allowed, got=False)
-                out[key] = spec.default
-        data[section] = out
-
+        data[section] = _table(section, table, keys, data, where)
     for other in PLANTS.values():  # every arm's keys present: readers need not ask which
         for key in other.keys:
             data["plant"].setdefault(key, None)
-    plant = data["plant"]
+    return data
+
+
+def _table(
+    section: str, table: dict[str, Any], keys: Mapping[str, Key], data: dict, where: str
+) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        spec = keys.get(key)
+        if spec is None:
+            if section == "controller":
+                out[key] = value  # a law parameter, checked against the law later
+                continue
+            if section == "plant":
+                _other_plants_key(where, key, data["scenario"]["model"])
+            raise ScenarioError(
+                f"{where}: [{section}].{key}: unknown key; allowed: {', '.join(keys)}"
+            )
+        if not spec.check(value):
+            raise _err(where, f"[{section}].{key}", spec.allowed, value)
+        out[key] = value
+    for key, spec in keys.items():
+        if key not in out:
+            if spec.required:
+                raise _err(where, f"[{section}].{key}", spec.allowed, got=False)
+            out[key] = spec.default
+    return out
+
+
+def _check_payload_start(plant: Mapping[str, Any], where: str) -> None:
     if not plant["payload_attached"] and plant["payload_start"] is None:
         raise ScenarioError(
             f"{where}: [plant].payload_start: required when "
@@ -458,6 +483,9 @@ def validate(
         )
     if plant["payload_attached"] and plant["payload_start"] is not None:
         raise ScenarioError(f"{where}: [plant].payload_start: only with payload_attached = false")
+
+
+def _check_reference(data: dict[str, Any], raw: dict[str, Any], where: str) -> None:
     ref = data["reference"]
     rtype = REFERENCE_TYPES[ref["type"]]
     for key in rtype.required:
@@ -472,32 +500,33 @@ def validate(
             f'{where}: [reference].{key}: not a key of type = "{ref["type"]}"; allowed: '
             + ", ".join(sorted(used))
         )
-    if ref["type"] == "joint_spline":
-        t = ref["times"]
-        if t[0] != 0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
-            raise _err(where, "[reference].times", SCHEMA["reference"]["times"].allowed, t)
-        if len(ref["waypoints"]) != len(t):
-            raise ScenarioError(
-                f"{where}: [reference].waypoints: must have one point per time "
-                f"({len(t)}), got {len(ref['waypoints'])}"
-            )
-        joints = PLANTS[data["scenario"]["model"]].joints
-        if len(ref["waypoints"][0]) != len(joints):
-            raise ScenarioError(
-                f"{where}: [reference].waypoints: each point must be [{', '.join(joints)}] "
-                f"(rad, the {data['scenario']['model']} arm's joints), got "
-                f"{_shown(ref['waypoints'][0])}"
-            )
+    if ref["type"] != "joint_spline":
+        return
+    t = ref["times"]
+    if t[0] != 0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
+        raise _err(where, "[reference].times", SCHEMA["reference"]["times"].allowed, t)
+    if len(ref["waypoints"]) != len(t):
+        raise ScenarioError(
+            f"{where}: [reference].waypoints: must have one point per time "
+            f"({len(t)}), got {len(ref['waypoints'])}"
+        )
+    joints = PLANTS[data["scenario"]["model"]].joints
+    if len(ref["waypoints"][0]) != len(joints):
+        raise ScenarioError(
+            f"{where}: [reference].waypoints: each point must be [{', '.join(joints)}] "
+            f"(rad, the {data['scenario']['model']} arm's joints), got "
+            f"{_shown(ref['waypoints'][0])}"
+        )
 
-    ctrl = data["controller"]
+
+def _check_controller(data: dict[str, Any], where: str, timestep: float) -> None:
+    """The law's parameters, its plant and period, its preview, and enough samples."""
+    ctrl, ref, model = data["controller"], data["reference"], data["scenario"]["model"]
     cls = REGISTRY[ctrl["name"]]
     law_params = {k: v for k, v in ctrl.items() if k not in SCHEMA["controller"]}
-    problems = validate_params(
-        cls, law_params, njoint=len(PLANTS[data["scenario"]["model"]].joints)
-    )
+    problems = validate_params(cls, law_params, njoint=len(PLANTS[model].joints))
     if problems:
         raise ScenarioError(f"{where}: [controller].{problems[0]}")
-    model = data["scenario"]["model"]
     if cls.needs_model and not PLANTS[model].torque_driven:
         allowed = ", ".join(f'"{n}"' for n, p in PLANTS.items() if p.torque_driven)
         raise ScenarioError(
@@ -507,8 +536,6 @@ def validate(
         )
     if ctrl["period"] is None:
         ctrl["period"] = cls.default_period
-    if timestep is None:
-        timestep = physics_timestep(model)
     _check_multiple(where, "[controller].period", ctrl["period"], timestep)
     if ref["case"] == "B":
         preview = ref["preview"] if ref["preview"] is not None else 0
@@ -522,56 +549,56 @@ def validate(
         raise ScenarioError(
             f'{where}: [reference].preview: only for case = "B" (in case A the whole path is known)'
         )
-
-    _check_multiple(where, "[scenario].duration", data["scenario"]["duration"], timestep)
-    nsample = data["scenario"]["duration"] / ctrl["period"]
+    duration = data["scenario"]["duration"]
+    _check_multiple(where, "[scenario].duration", duration, timestep)
+    nsample = duration / ctrl["period"]
     if nsample < MIN_SAMPLES - 1e-9:
         raise ScenarioError(
             f"{where}: [controller].period: {ctrl['period']!r} s gives {int(nsample)} sampling "
-            f"instant(s) in [scenario].duration = {data['scenario']['duration']!r} s; allowed: "
+            f"instant(s) in [scenario].duration = {duration!r} s; allowed: "
             f"a period <= duration / {MIN_SAMPLES} (at least {MIN_SAMPLES} samples)"
         )
-    PLANTS[data["scenario"]["model"]].check(data, where)
 
-    events = raw.get("events", [])
+
+def _events(events: Any, data: dict[str, Any], where: str, timestep: float) -> list[dict]:
+    """The [[events]] tables: a type of the plant, its keys, a time within the run."""
     if not isinstance(events, list):
         raise ScenarioError(f"{where}: events: must be an array of tables [[events]]")
-    plant_events = PLANTS[data["scenario"]["model"]].events
-    types = " | ".join(f'"{t}"' for t in plant_events)
-    out_events = []
+    plant = PLANTS[data["scenario"]["model"]]
+    out = []
     for i, ev in enumerate(events):
         label = f"events.{i}"
         if not isinstance(ev, dict):
             raise ScenarioError(f"{where}: {label}: must be a table [[events]]")
-        kind = ev.get("type")
-        if kind is not None and (not isinstance(kind, str) or kind not in plant_events):
-            raise _err(where, f"{label}.type", f"{types} (model {data['scenario']['model']})", kind)
-        extra = plant_events[kind].keys if kind is not None else {}
-        for key, value in ev.items():
-            spec = EVENT_KEYS.get(key) or extra.get(key)
-            if spec is None:
-                allowed = ", ".join([*EVENT_KEYS, *extra])
-                what = f' of type = "{kind}"' if kind is not None else ""
-                raise ScenarioError(
-                    f"{where}: {label}.{key}: unknown key{what}; allowed: {allowed}"
-                )
-            if not spec.check(value):
-                raise _err(where, f"{label}.{key}", spec.allowed, value)
-        for key, spec in {**EVENT_KEYS, **extra}.items():
-            if spec.required and key not in ev:
-                raise _err(where, f"{label}.{key}", spec.allowed, got=False)
+        _event_keys(ev, label, plant, data["scenario"]["model"], where)
         if ev["t"] > data["scenario"]["duration"]:
             raise ScenarioError(
                 f"{where}: {label}.t: must be <= [scenario].duration "
                 f"({data['scenario']['duration']}), got {ev['t']!r}"
             )
         _check_multiple(where, f"{label}.t", ev["t"], timestep, allow_zero=True)
-        PLANTS[data["scenario"]["model"]].check_event(ev, label, data, where)
-        out_events.append(dict(ev))  # t, type and the event type's own keys
-    # the file's order: events.N is the same event in --set, in a batch whose simulations
-    # move it, in the metrics and in sweep columns, whatever the times (the schedule sorts)
-    data["events"] = out_events
-    return Scenario(path=where, text=text, data=data)
+        plant.check_event(ev, label, data, where)
+        out.append(dict(ev))  # t, type and the event type's own keys
+    return out
+
+
+def _event_keys(ev: dict[str, Any], label: str, plant: Any, model: str, where: str) -> None:
+    kind = ev.get("type")
+    if kind is not None and (not isinstance(kind, str) or kind not in plant.events):
+        types = " | ".join(f'"{t}"' for t in plant.events)
+        raise _err(where, f"{label}.type", f"{types} (model {model})", kind)
+    extra = plant.events[kind].keys if kind is not None else {}
+    for key, value in ev.items():
+        spec = EVENT_KEYS.get(key) or extra.get(key)
+        if spec is None:
+            allowed = ", ".join([*EVENT_KEYS, *extra])
+            what = f' of type = "{kind}"' if kind is not None else ""
+            raise ScenarioError(f"{where}: {label}.{key}: unknown key{what}; allowed: {allowed}")
+        if not spec.check(value):
+            raise _err(where, f"{label}.{key}", spec.allowed, value)
+    for key, spec in {**EVENT_KEYS, **extra}.items():
+        if spec.required and key not in ev:
+            raise _err(where, f"{label}.{key}", spec.allowed, got=False)
 
 
 def _check_multiple(
