@@ -321,6 +321,14 @@ class Metrics:
                 self.saturated[sel, j].sum(), nrow,
             )  # fmt: skip
             m["joints"][name] = {key: float(d.fn(s)) for key, d in JOINT_METRICS.items()}
+        self._problems(m, sel, err, own, scn)
+        m["events"] = self._event_windows(sel, err, t, vk, scn)
+        return m
+
+    def _problems(self, m: dict, sel: np.ndarray, err: np.ndarray, own: np.ndarray, scn) -> None:
+        """lost_tracking and the problems of the simulations sel: tracking lost at a
+        sample, each one's failure, and what the simulator noted (a refused pick-up)."""
+        ctx = self.ctx
         # 1/8 of a revolution of the joint: of the encoder, times the gear ratio if on a motor
         bound = LOST_TRACKING_REV * 2 ** scn["plant"]["encoder_bits"] * ctx.psi_scale
         worst = np.abs(err).max(axis=(0, 1)) if err.size and own.all() else None
@@ -347,6 +355,11 @@ class Metrics:
                 )
         mine = set(sel.tolist())
         m["problems"] += [text for i, text in ctx.sim.problems if i in mine]
+
+    def _event_windows(self, sel, err, t, vk, scn) -> list[dict[str, Any]]:
+        """Per event (in the file's order): its keys as given, and the error figures in
+        the windows before and after it."""
+        ctx, out = self.ctx, []
         window = scn["metrics"]["window"]
         for e, ev in enumerate(scn["events"]):
             # each simulation's window around its own event time (they may differ)
@@ -363,7 +376,7 @@ class Metrics:
                 before.append(err[row, (t > t_e - window) & (t <= t_e) & mine_t])
                 aft.append(err[row, (t > t_e) & (t <= t_e + window) & mine_t])
             keys = {k: v[0] if len(set(map(repr, v))) == 1 else v for k, v in given.items()}
-            m["events"].append(
+            out.append(
                 {
                     "t": keys.pop("t"),
                     "type": ev["type"],
@@ -372,7 +385,7 @@ class Metrics:
                     "after": _window_stats(np.concatenate(aft)[None]),
                 }
             )
-        return m
+        return out
 
 
 @dataclass(frozen=True)
