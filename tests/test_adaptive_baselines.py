@@ -170,6 +170,7 @@ def at(res, t: float) -> int:
     return int(np.searchsorted(res.t, t))
 
 
+@pytest.mark.slow
 def test_slotine_li_pickup_adapts_the_payload():
     """On the pick-up of the 4 kg part: the tool path is far better than pd_gravity's
     (measured 1.2 mm against 49 mm), the mass estimate stays near 0 before the grip (the
@@ -191,6 +192,7 @@ def test_slotine_li_pickup_adapts_the_payload():
     assert np.all(frozen.internals["mass_hat"] == 0.0)
 
 
+@pytest.mark.slow
 def test_slotine_li_painting_estimates_the_rated_payload():
     """Painting with the rated 2.5 kg gun from theta_hat = 0: tracks well below pd_gravity
     and the mass estimate converges to 2.5 kg (measured 0.66 mm against 39 mm, 2.46 kg)."""

@@ -66,6 +66,7 @@ def _replayed(name: str, hold: str, profiles=None):
     return np.concatenate(rec.q), rec.profiles
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name",
     ["payload_drop", "combined_fault", "electric_payload_drop", "electric_welding_circle"],
@@ -80,6 +81,7 @@ def test_rigid_hold_follows_the_weld(name):
     assert np.ptp(weld, axis=0).max() > 100 * TOLERANCE_RAD[model]  # the arm really moved
 
 
+@pytest.mark.slow
 def test_rigid_hold_without_friction(monkeypatch):
     """The electric arm's holds differ by its dry friction's solution, not by the hold:
     without frictionloss they agree within the weld's compliance."""

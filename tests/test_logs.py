@@ -417,6 +417,7 @@ def _wait_for_chunks(proc: subprocess.Popen, path: Path, nbytes: int = 400_000) 
     pytest.fail("no MCAP data within 120 s")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_cli_signal_finishes_files(tmp_path, sig):
     metrics = tmp_path / "partial.json"

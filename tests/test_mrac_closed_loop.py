@@ -252,6 +252,7 @@ def run_of(name: str) -> Run:
 # --- every law ------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_commands_stay_inside_the_drive_limit(name):
     run = run_of(name)

@@ -361,6 +361,7 @@ def test_plugin_matches_reference(commands, reference):
         "no_seal_friction",
     ],
 )
+@pytest.mark.slow
 def test_comparison_detects_missing_terms(commands, variant):
     """Control: a reference without the piston flow, without the cross-piston leakage, with
     the chamber volumes of another piston position, without the spool overlap, without the

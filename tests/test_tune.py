@@ -32,6 +32,7 @@ def test_batched_trials_score_as_their_single_runs():
     assert batched[0] != batched[1]  # the parameter reached the law
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sampler, law", [("tpe", "mrac_spr"), ("cmaes", "mrac_dubowsky")])
 def test_tune_stores_the_study_and_writes_the_tuned_law(tmp_path, sampler, law):
     space = T.parse_space(law, [])
@@ -103,6 +104,7 @@ def _cli(*args):
     )
 
 
+@pytest.mark.slow
 def test_cli_refuses_before_any_work(tmp_path):
     p = _cli("nosuchlaw", "--train", SWING, "--out", str(tmp_path / "a"))
     assert p.returncode == 2 and "unknown controller" in p.stderr and "mrac_spr" in p.stderr
