@@ -168,7 +168,7 @@ class Sample:
     psi: np.ndarray
     err_lsb: np.ndarray
     internals: dict[str, np.ndarray]
-    profile: np.ndarray  # (nstep, 3) valve currents over the interval
+    profile: np.ndarray  # (nstep, njoint) the commands over the interval
 
 
 def take_sample(

@@ -104,16 +104,19 @@ EVENT_JSON_SCHEMA = {
         "step": {"type": "integer", "description": "physics step at which it happens"},
         "t": {"type": "number", "description": "time (s)"},
         "type": {"type": "string"},
-        "scale": {"type": ["number", "null"], "description": "supply_pressure: x nominal"},
         "description": {"type": "string"},
     },
 }
 
 
 def event_json_schema(plant: Any) -> dict:
-    """EVENT_JSON_SCHEMA with the event types the plant supports."""
+    """EVENT_JSON_SCHEMA with the event types the plant supports and their own keys (e.g. a
+    supply step's scale), each described by what it allows."""
     schema = json.loads(json.dumps(EVENT_JSON_SCHEMA))
     schema["properties"]["type"]["enum"] = list(plant.events)
+    for name, ev in plant.events.items():
+        for key, spec in ev.keys.items():
+            schema["properties"].setdefault(key, {"description": f"{name}: {spec.allowed}"})
     return schema
 
 
@@ -350,7 +353,7 @@ class McapSink:
             values[f"encoder{j}"] = psi[:, j]
             values[f"error_lsb{j}"] = err[:, j]
             # one physics step per interval (a 1 ms law): a scalar slot
-            values[f"valve_current{j}"] = prof[:, :, j] if prof.shape[1] > 1 else prof[:, 0, j]
+            values[f"command{j}"] = prof[:, :, j] if prof.shape[1] > 1 else prof[:, 0, j]
             for key, v in inner.items():
                 values[f"{protopack.proto_name(key)}{j}"] = v[:, j]
         layout = self._ctrl_layout

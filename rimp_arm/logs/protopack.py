@@ -288,14 +288,14 @@ def proto_name(key: str) -> str:
 def controller_layout(joints: Sequence[str], nstep: int, internals: Sequence[str]) -> Layout:
     """rimp.ControllerSample (see controller_schema) for a fixed profile length; slots
     "k", "t", "sec", "nsec", and per joint j "reference{j}", "encoder{j}",
-    "error_lsb{j}", "valve_current{j}" (the command profile, nstep values: (n, nstep), or
-    (n,) when nstep = 1), "{internal}{j}"."""
+    "error_lsb{j}", "command{j}" (the command profile, nstep values: (n, nstep), or (n,)
+    when nstep = 1; its field is named for the plant's command), "{internal}{j}"."""
     parts: list[Part] = [*timestamp(1), *uvarint5(2, "k"), *double(3, "t")]
     for j, name in enumerate(joints):
         body: list[Part] = [*string(1, name)]
         for k, field in enumerate(("reference", "encoder", "error_lsb")):
             body += double(2 + k, f"{field}{j}")
-        body += packed_doubles(5, f"valve_current{j}", nstep)
+        body += packed_doubles(5, f"command{j}", nstep)
         for k, key in enumerate(internals):
             body += double(INTERNALS_FIELD0 + k, f"{key}{j}")
         parts += message(4, body)
