@@ -31,7 +31,7 @@ def test_an_id_per_bundled_scenario_is_registered():
     for gym_id, name in renv.ENV_IDS.items():
         assert gym_id in gym.registry, gym_id
         spec = gym.spec(gym_id)
-        assert spec.kwargs == {"scenario": name}
+        assert spec.kwargs == {"scenario": name} and spec.vector_entry_point is not None
     env = gym.make("rimp_arm/ElectricWaistSwing-v0")
     assert env.unwrapped.scenario.name == "electric_waist_swing"
     assert env.unwrapped.scenario["scenario"]["model"] == "electric"

@@ -9,7 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rimp_arm.env._render as render
-from rimp_arm.env import GymEnv
+from rimp_arm.env import GymEnv, VecEnv
 from rimp_arm.model import payload_offset
 
 SMALL = {"render_mode": "rgb_array", "render_height": 120, "render_width": 160}
@@ -57,6 +57,21 @@ def test_render_gives_the_state_as_an_rgb_frame():
     assert _payload_drawn_at(env)[2] < flange[2] - 0.3  # fallen, drawn where it is
     made = gym.make("rimp_arm/PayloadDrop-v0", **SMALL, **DROP)
     check_env(made.unwrapped)  # the render checks too (render_mode rgb_array)
+
+
+def test_vec_env_renders_each_sub_env():
+    vec = VecEnv("painting_line", 2, scenario__duration=1.0, **SMALL)
+    vec.reset(seed=0)
+    try:
+        frames = vec.render()
+    except render.RenderUnavailable as exc:
+        pytest.skip(str(exc))
+    assert len(frames) == 2 and all(f.shape == (120, 160, 3) for f in frames)
+    assert np.array_equal(frames[0], frames[1])  # the same start state
+    for _ in range(10):
+        vec.step(np.array([[0.8, 0.8, 0.8], [-0.8, -0.8, -0.8]]))
+    frames = vec.render()
+    assert not np.array_equal(frames[0], frames[1])  # control: apart once driven apart
 
 
 def test_no_gl_is_a_clear_error(monkeypatch):

@@ -16,8 +16,8 @@ loop both use), so a paper law driven through the environment gives bit-identica
 (payload mass in kg; supply pressure in Pa on the hydraulic arms) on the same compiled model,
 and `randomize={"plant.payload_mass": (10.0, 60.0)}` draws them per episode. Importing this
 package registers a Gymnasium id per bundled scenario where Gymnasium is installed
-(`ENV_IDS`: `gymnasium.make("rimp_arm/PressureDrop-v0")`); see `GymEnv` for the scaled
-observations and rewards.
+(`ENV_IDS`: `gymnasium.make("rimp_arm/PressureDrop-v0")`, `gymnasium.make_vec(...)` for the
+batched `VecEnv`); see `GymEnv` for the scaled observations and rewards.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from rimp_arm.env._registry import ENV_IDS, register_gymnasium
 
 if TYPE_CHECKING:  # Gymnasium is an optional extra: imported where it is used
     from rimp_arm.env._gym import RimpGymEnv
+    from rimp_arm.env._vec import RimpVecEnv
 
 
 def GymEnv(scenario: str, **kwargs: Any) -> RimpGymEnv:  # noqa: N802 (a class factory, named as the class)
@@ -57,6 +58,17 @@ def GymEnv(scenario: str, **kwargs: Any) -> RimpGymEnv:  # noqa: N802 (a class f
     return RimpGymEnv(scenario, **kwargs)
 
 
+def VecEnv(scenario: str, num_envs: int, **kwargs: Any) -> RimpVecEnv:  # noqa: N802
+    """num_envs episodes of the scenario on one `mujoco.batch.Batch`, as a Gymnasium
+    `gymnasium.vector.VectorEnv` (`rimp_arm.env._vec.RimpVecEnv`, what
+    `gymnasium.make_vec("rimp_arm/...", num_envs)` makes): each sub-environment equals a
+    GymEnv stepped with the same actions and seed; autoreset as Gymnasium 1.x documents
+    (autoreset_mode="NextStep" by default, "SameStep", "Disabled")."""
+    from rimp_arm.env._vec import RimpVecEnv
+
+    return RimpVecEnv(scenario, num_envs=num_envs, **kwargs)
+
+
 register_gymnasium()
 
 __all__ = [
@@ -65,6 +77,7 @@ __all__ = [
     "GymEnv",
     "JointView",
     "RewardFn",
+    "VecEnv",
     "check_action",
     "decentralised",
     "plant_values",

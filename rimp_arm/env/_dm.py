@@ -71,7 +71,10 @@ class Environment(dm_env.Environment):
             raise ScenarioError(f"action {action!r}: allowed: 'hold' or 'profile'")
         self.scn: Scenario = load_for_run(scenario, flatten_overrides(overrides), None)
         if self.scn["scenario"]["nsim"] != 1:
-            raise ScenarioError("the environment runs one simulation: [scenario].nsim must be 1")
+            raise ScenarioError(
+                "the environment runs one simulation: [scenario].nsim must be 1 "
+                "(VecEnv runs several)"
+            )
         ref = self.scn["reference"]
         if preview is None:
             from rimp_arm.controllers import REGISTRY

@@ -34,6 +34,7 @@ def register_gymnasium() -> list[str]:
         gymnasium.register(
             gym_id,
             entry_point="rimp_arm.env._gym:RimpGymEnv",
+            vector_entry_point="rimp_arm.env._vec:RimpVecEnv",
             # the environment ends its episodes itself, at the scenario's duration (which
             # overrides may change): no TimeLimit wrapper
             max_episode_steps=None,
