@@ -5,9 +5,15 @@ the seeded generator; bad keys and values are refused with the key and the allow
 import numpy as np
 import pytest
 
-import rimp_arm.model as rmodel
+import rimp_arm.plants.electric.model as electric_model
+import rimp_arm.plants.hydraulic.model as hydraulic_model
 from rimp_arm.env import Environment, GymEnv
 from rimp_arm.errors import ScenarioError
+
+
+def _compiles() -> int:
+    """Models compiled so far in this process (every plant's compile cache)."""
+    return sum(m._compiled.cache_info().misses for m in (hydraulic_model, electric_model))
 
 
 def _trajectory(env, options=None, steps=60, seed=0):
@@ -43,11 +49,11 @@ def test_reset_with_options_equals_an_env_compiled_with_them(scenario, key, valu
     base = Environment(scenario, **kw)
     fresh = Environment(scenario, **{key.replace(".", "__"): value}, **kw)
     base.reset()  # the scenario's model, compiled once (or found compiled)
-    misses = rmodel._compiled.cache_info().misses
+    misses = _compiles()
     enc, state = _trajectory(base, {key: value})
-    assert rmodel._compiled.cache_info().misses == misses  # nothing compiled for the reset
+    assert _compiles() == misses  # nothing compiled for the reset
     fresh.reset()
-    assert rmodel._compiled.cache_info().misses == misses + 1  # control: this one compiles
+    assert _compiles() == misses + 1  # control: this one compiles
     want_enc, want_state = _trajectory(fresh)
     assert len(enc) > 30
     np.testing.assert_array_equal(enc, want_enc)

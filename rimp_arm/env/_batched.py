@@ -18,11 +18,11 @@ import mujoco
 import numpy as np
 
 import rimp_arm.reference as refmod
+from rimp_arm.arm import set_arm_pose
 from rimp_arm.engine.bank import EventSchedule, GridSignal
 from rimp_arm.engine.loading import build_reference
 from rimp_arm.engine.results import LOST_TRACKING_REV, quantise
 from rimp_arm.errors import ScenarioError
-from rimp_arm.model import hold_pressures, holding_ctrl, set_arm_pose
 from rimp_arm.sim import Simulator, steps_per_period
 
 
@@ -73,20 +73,20 @@ class ResettableSimulator(Simulator):
                 given[:, None], mass[:, None] * self._inertia_per_kg, model.body_inertia[p]
             )
             b.set_const(ids)
-        if len(self.compiled_supply):
-            supply = np.array(
-                [v.get("supply_pressure", self.compiled_supply[0]) for v in values], dtype=float
-            )
+        for param in self.drive.params:  # e.g. the hydraulic arm's supply pressure
+            compiled = self.compiled[param][0]
+            given_values = np.array([v.get(param, compiled) for v in values], dtype=float)
             sel = ids[given]
             if len(sel):
-                self.set_supply_pressure(supply[given], sel)
-            self.nominal_supply[ids] = self.supply_pressure[ids]
+                self.set_drive_param(param, given_values[given], sel)
+            self.nominal[param][ids] = self.drive_param(param)[ids]
         masses = self.payload_mass()
-        live_supply = self.supply_pressure.copy()
+        live = {param: self.drive_param(param) for param in self.drive.params}
         qpos, act, ctrl = b.bind("qpos"), b.bind("act"), b.bind("ctrl")
         cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for i in ids:
-            key = (float(masses[i]), *map(float, live_supply[i]))
+            drive_values = {param: v[i] for param, v in live.items()}
+            key = (float(masses[i]), *(float(x) for v in drive_values.values() for x in v))
             if key not in cache:
                 m = b.get_model(int(i)) if self._per_sim_model else model
                 d = self._scratch
@@ -95,11 +95,11 @@ class ResettableSimulator(Simulator):
                     d.eq_active[self.weld] = 0
                     d.joint("payload_free").qpos = (*payload_at, 1.0, 0.0, 0.0, 0.0)
                 try:
-                    set_arm_pose(m, d, arm_qpos)
-                    d.act[:] = hold_pressures(m, d, supply=live_supply[i])
+                    set_arm_pose(m, d, arm_qpos, self.drive)
+                    d.act[:] = self.drive.rest_act(m, d, drive_values)
                 except ValueError as exc:
                     raise HoldError(int(i), exc) from None
-                cache[key] = (d.qpos.copy(), d.act.copy(), holding_ctrl(m, d))
+                cache[key] = (d.qpos.copy(), d.act.copy(), self.drive.holding_ctrl(m, d))
             qpos[i], act[i], ctrl[i] = cache[key]
         if payload_at is not None:
             self.payload_drop(ids)
@@ -169,7 +169,7 @@ class BatchedEpisodes:
         self.events = {s: [ev for ev, _ in group] for s, group in schedule.at.items()}
         self.event_steps = np.array(sorted(self.events), dtype=int)
         self.k = np.zeros(nsim, dtype=int)
-        self.psi = np.zeros((nsim, 3))
+        self.psi = np.zeros((nsim, len(plant.joints)))
 
     # --- resets -------------------------------------------------------------------------
 
@@ -225,7 +225,7 @@ class BatchedEpisodes:
         # Metrics._check: a non-finite reading or a MuJoCo error; a warning, checked every
         # simulated second; an error beyond the lost-tracking bound
         check_warn = (self.k % self.warn_every) == 0
-        psi = np.full((nsim, 3), np.nan)
+        psi = np.full((nsim, len(self.plant.joints)), np.nan)
         errors = np.zeros(nsim, dtype=bool)
         warned = np.zeros(nsim, dtype=bool)
         taken = np.zeros(nsim, dtype=bool)

@@ -251,8 +251,8 @@ def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
 def plant_values(sim: Simulator, i: int) -> dict[str, float]:
     """Simulation i's plant parameters: payload mass (kg), nominal supply pressure (Pa)."""
     out = {INFO_KEYS["payload_mass"]: float(sim.payload_mass()[i])}
-    if len(sim.compiled_supply):
-        out[INFO_KEYS["supply_pressure"]] = float(sim.nominal_supply[i, 0])
+    if "supply_pressure" in sim.nominal:
+        out[INFO_KEYS["supply_pressure"]] = float(sim.nominal["supply_pressure"][i, 0])
     return out
 
 
