@@ -259,3 +259,22 @@ def test_contact_pruning_leaves_the_physics_unchanged():
     pz = rimp_arm.load_model().joint("payload_free").qposadr[0] + 2
     assert out[0][0, -1, pz] < 0.11  # it landed on the floor (contacts really ran)
     np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_a_load_beyond_the_valve_names_the_live_supply():
+    """The refusal of a load a valve cannot hold quotes the supply it was asked at (not the
+    compiled one) and the supply that would hold it; at the compiled supply that supply
+    is the compiled value (the control)."""
+    from rimp_arm.model import valve_params, valve_rest_state
+
+    p = valve_params(rimp_arm.load_model())[1]  # the shoulder cylinder
+    force = 2.0 * p.area_a * p.supply_pressure  # twice what full supply gives on side A
+    with pytest.raises(ValueError, match=r"at 5 MPa supply the valve gives at most") as low:
+        valve_rest_state(p, force, supply=5e6)
+    with pytest.raises(ValueError, match=r"at 14 MPa supply") as compiled:
+        valve_rest_state(p, force)
+    need = [
+        float(e.value.args[0].split("supply of about ")[1].split(" MPa")[0])
+        for e in (low, compiled)
+    ]
+    assert need[0] == pytest.approx(need[1], rel=0.05)  # the same load needs the same supply

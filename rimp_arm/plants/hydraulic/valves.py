@@ -178,14 +178,14 @@ def valve_rest_state(p: ValveParams, force: float, supply: float | None = None) 
 
 
 @functools.lru_cache(maxsize=4096)
-def _beyond_capacity(p: ValveParams, force: float, most: float) -> str:
+def _beyond_capacity(p: ValveParams, force: float, most: float, supply: float) -> str:
     """Why a pose cannot be held: the force asked, the most the valve gives at full current
-    (both N, or N m for a motor), and the supply that would do it."""
+    (both N, or N m for a motor) at the live supply (Pa), and the supply that would do it."""
     unit = "N m" if p.actuator_type == "motor" else "N"
-    need = p.supply_pressure * abs(force) / max(abs(most), 1e-12)
+    need = supply * abs(force) / max(abs(most), 1e-12)
     return (
         f"valve {p.actuator!r}: holding the arm needs {force:.1f} {unit}, and at "
-        f"{p.supply_pressure / 1e6:g} MPa supply the valve gives at most {most:.1f} {unit} at "
+        f"{supply / 1e6:g} MPa supply the valve gives at most {most:.1f} {unit} at "
         f"full current: a lighter payload (the load scales with it), or a supply of about "
         f"{need / 1e6:.3g} MPa or more (allowed up to the relief setting "
         f"{p.relief_pressure / 1e6:g} MPa)"
@@ -249,12 +249,12 @@ def _valve_rest_state(p: ValveParams, force: float, supply: float | None) -> np.
     elif f0 < 0.0:  # more force needed: open P->A past the overlap
         hi = 1.0
         if excess(hi) < 0.0:
-            raise ValueError(_beyond_capacity(p, force, excess(hi) + force))
+            raise ValueError(_beyond_capacity(p, force, excess(hi) + force, ps))
         x = brentq(excess, p.overlap, hi, xtol=1e-12)
     else:
         lo = -1.0
         if excess(lo) > 0.0:
-            raise ValueError(_beyond_capacity(p, force, excess(lo) + force))
+            raise ValueError(_beyond_capacity(p, force, excess(lo) + force, ps))
         x = brentq(excess, lo, -p.overlap, xtol=1e-12)
     pa, pb = pressures(x)
     return np.array([x, pa, pb])
