@@ -107,6 +107,14 @@ def steps_per_period(period: float, timestep: float, what: str = "period") -> in
     return k
 
 
+class HoldError(ValueError):
+    """Simulation `sim` cannot be held at its start pose (`error`: the hold computation's)."""
+
+    def __init__(self, sim: int, error: ValueError) -> None:
+        super().__init__(f"simulation {sim}: {error}")
+        self.sim, self.error = sim, error
+
+
 class Simulator:
     """nsim simulations of `model` (an arm as `rimp_arm.arm` describes it).
 
@@ -393,6 +401,83 @@ class Simulator:
         self.batch.forward()
         self.step_count = 0
         self.problems = []
+
+    def reset_ids(
+        self,
+        ids: np.ndarray,
+        arm_qpos: np.ndarray,
+        values: Sequence[Mapping[str, float]],
+        payload_at: Sequence[float] | None = None,
+    ) -> None:
+        """Simulations ids at rest at arm_qpos (rad), held there, the others running on
+        untouched (what a fresh `reset` gives them: a vectorised environment resets each
+        sub-environment when its episode ends). values[j]: simulation ids[j]'s parameters
+        ({"payload_mass": kg, and drive parameters such as "supply_pressure": Pa}), {} for
+        the compiled ones (as `Plant.reset` fills them in). HoldError if one cannot be
+        held there."""
+        ids = np.asarray(ids, dtype=int)
+        model, b, p = self.model, self.batch, self.payload
+        b.reset(ids, keyframe=model.key("home").id)
+        was = ids[self.held[ids]]
+        if len(was):  # the forearm's own inertial again
+            self.held[was] = False
+            self._set_forearm(was)
+        if b.expanded("body_gravcomp") is not None:  # the compiled value, as a fresh reset
+            b.expand("body_gravcomp")[ids, p] = model.body_gravcomp[p]
+        if b.expanded("eq_data") is not None:  # a pick-up's grip: the weld's again
+            b.expand("eq_data")[ids, self.weld] = model.eq_data[self.weld]
+        given = np.array([bool(v) for v in values])
+        if given.any() or b.expanded("body_mass") is not None:
+            # Plant.reset: any value given -> payload mass (and supply) set explicitly,
+            # the compiled value for the one not given; none -> the compiled fields
+            compiled_mass = float(model.body_mass[p])
+            mass = np.array([v.get("payload_mass", compiled_mass) for v in values])
+            self._per_sim_model = True
+            bm, bi = b.expand("body_mass"), b.expand("body_inertia")
+            bm[ids, p] = np.where(given, mass, compiled_mass)
+            bi[ids, p] = np.where(
+                given[:, None], mass[:, None] * self._inertia_per_kg, model.body_inertia[p]
+            )
+            b.set_const(ids)
+        for param in self.drive.params:  # e.g. the hydraulic arm's supply pressure
+            compiled = self.compiled[param][0]
+            given_values = np.array([v.get(param, compiled) for v in values], dtype=float)
+            sel = ids[given]
+            if len(sel):
+                self.set_drive_param(param, given_values[given], sel)
+            self.nominal[param][ids] = self.drive_param(param)[ids]
+        masses = self.payload_mass()
+        live = {param: self.drive_param(param) for param in self.drive.params}
+        qpos, act, ctrl = b.bind("qpos"), b.bind("act"), b.bind("ctrl")
+        cache: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for i in ids:
+            drive_values = {param: v[i] for param, v in live.items()}
+            key = (float(masses[i]), *(float(x) for v in drive_values.values() for x in v))
+            if key not in cache:
+                m = b.get_model(int(i)) if self._per_sim_model else model
+                d = self._scratch
+                mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+                if payload_at is not None:
+                    d.eq_active[self.weld] = 0
+                    d.joint("payload_free").qpos = (*payload_at, 1.0, 0.0, 0.0, 0.0)
+                try:
+                    set_arm_pose(m, d, arm_qpos, self.drive)
+                    d.act[:] = self.drive.rest_act(m, d, drive_values)
+                except ValueError as exc:
+                    raise HoldError(int(i), exc) from None
+                cache[key] = (d.qpos.copy(), d.act.copy(), self.drive.holding_ctrl(m, d))
+            qpos[i], act[i], ctrl[i] = cache[key]
+        if payload_at is not None:
+            self.payload_drop(ids)
+        b.bind("qvel")[ids] = 0.0
+        if payload_at is None and self.hold == "rigid":
+            relpose = model.eq_data[self.weld]  # the weld's pose: the flange
+            self._hold(ids, relpose[3:6], relpose[6:10])
+        b.forward(ids)
+        done = set(ids.tolist())
+        for i in done:
+            self.errors.pop(i, None)
+        self.problems = [(i, text) for i, text in self.problems if i not in done]
 
     def arm_qpos(self) -> np.ndarray:
         """Joint positions (rad), (nsim, njoint)."""

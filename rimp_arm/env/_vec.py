@@ -13,12 +13,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rimp_arm.env._batched import BatchedEpisodes, HoldError
+from rimp_arm.env._batched import BatchedEpisodes
 from rimp_arm.env._dm import Environment, check_action, plant_values
 from rimp_arm.env._gym import RENDER_MODES, check_render_mode, observation_space
 from rimp_arm.env._params import check_values, holding_error
 from rimp_arm.env._scale import bound_counts, raw_reward, scaled_observation, scaled_reward
 from rimp_arm.errors import ScenarioError
+from rimp_arm.sim import HoldError
 
 _MODES = {m.value: m for m in AutoresetMode}
 
