@@ -98,11 +98,17 @@ def test_resolved_cells_match_a_4x_finer_step_and_unresolved_ones_do_not(monkeyp
 
 @pytest.mark.slow
 def test_the_map_reruns_into_the_same_folder(tmp_path):
-    """The report's map folder is its own: a second run replaces it (a sweep's --out with an
-    earlier sweep would be refused)."""
+    """The report's map folder is its own: a reproduce with --overwrite replaces it (a
+    sweep's --out with an earlier sweep would be refused), and without --overwrite or
+    --resume the earlier reproduce is refused before any work."""
+    from rimp_arm.config.scenario import ScenarioError
     from rimp_arm.studies.reproduce import reproduce
 
-    for _ in range(2):
-        blob = reproduce(tmp_path, quick=True, echo=lambda *_: None, section="map")
-    assert len(blob["boundary"]["cells"]) == 24
+    blob = reproduce(tmp_path, quick=True, echo=lambda *_: None, section="map", progress=False)
+    with pytest.raises(ScenarioError, match="holds an earlier reproduce"):
+        reproduce(tmp_path, quick=True, echo=lambda *_: None, section="map")
+    again = reproduce(
+        tmp_path, quick=True, echo=lambda *_: None, section="map", overwrite=True, progress=False
+    )
+    assert len(again["boundary"]["cells"]) == 24 and again["boundary"] == blob["boundary"]
     assert (tmp_path / "boundary" / "results.parquet").is_file()

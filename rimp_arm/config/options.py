@@ -61,6 +61,27 @@ def check_outputs(pairs: list[tuple[str, str | None]]) -> None:
         seen[key] = f"{option} {value}"
 
 
+def check_out_dir(option: str, value: str | os.PathLike) -> Path:
+    """Refuse, before any work and without creating it, an output directory that cannot be
+    made or written: an existing file, a parent that is a file, or a first existing
+    ancestor where nothing can be written (checked with a probe file). Returns the path."""
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise ScenarioError(f"{option} {value}: is a file; give a directory")
+    base = path.absolute()
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise ScenarioError(f"{option} {value}: {base} is a file, not a directory")
+    try:  # a probe file: os.access says yes to root even where nothing can be written
+        fd, probe = tempfile.mkstemp(dir=base, prefix=".rimp-arm-probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ScenarioError(f"{option} {value}: cannot write in {base}: {exc.strerror}") from None
+    return path
+
+
 class Interrupted:
     """SIGINT and SIGTERM raise KeyboardInterrupt once; repeats are ignored while the files
     are finished (a second Ctrl-C must not cut the MCAP summary short)."""

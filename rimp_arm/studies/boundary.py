@@ -122,20 +122,37 @@ def boundary_frequency(cells: Sequence[dict[str, Any]], law: str, period: float)
     return best
 
 
+def _axes(quick: bool) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """The map's sizings, periods (s) and payloads (kg)."""
+    from rimp_arm.model import RATED_PAYLOAD
+
+    if quick:
+        return QUICK_SCALES, QUICK_PERIODS, (RATED_PAYLOAD["rimp1000"],)
+    return SCALES, PERIODS, (EMPTY_KG, RATED_PAYLOAD["rimp1000"])
+
+
+def map_size(quick: bool = False) -> int:
+    """The map's simulations: laws x sizings x periods x payloads."""
+    scales, periods, payloads = _axes(quick)
+    return len(LAWS) * len(scales) * len(periods) * len(payloads)
+
+
 def run_map(
     quick: bool = False,
     workers: int | None = None,
     out: Path | None = None,
     note: Callable[[str], None] | None = None,
+    *,
+    resume: bool = False,
+    progress: bool | None = False,
 ) -> BoundaryMap:
     """Run the map on the sweep machinery (a Dask LocalCluster of `workers` processes, None:
-    one per core). out: the sweep's directory (results.parquet), None for none kept."""
-    from rimp_arm.model import RATED_PAYLOAD
+    one per core). out: the sweep's directory (results.parquet), None for none kept; an
+    earlier map there is replaced, or with resume finished (its chunks kept). progress:
+    the sweep's."""
     from rimp_arm.studies.sweep import sweep
 
-    scales = QUICK_SCALES if quick else SCALES
-    periods = QUICK_PERIODS if quick else PERIODS
-    payloads = (RATED_PAYLOAD["rimp1000"],) if quick else (EMPTY_KG, RATED_PAYLOAD["rimp1000"])
+    scales, periods, payloads = _axes(quick)
     duration = 8.0 if quick else 12.0
     modes = _modes(scales, payloads)
     # a run that fails (a law unstable at a soft sizing) is frozen in its batch alone
@@ -149,9 +166,10 @@ def run_map(
         },
         overrides={"scenario.model": "rimp1000", "scenario.duration": duration},
         out=out,
-        overwrite=True,  # the map's own folder of the report: a rerun replaces it
+        overwrite=not resume,  # the map's own folder of the report: a rerun replaces it
+        resume=resume,
         workers=workers,
-        progress=False,
+        progress=progress,
         note=note,
     )
     cells = [_cell(row, modes) for row in df.to_dict("records")]

@@ -6,20 +6,25 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
+import signal
 import sys
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from rimp_arm.config.options import check_out_dir
 from rimp_arm.controllers import Controller
 from rimp_arm.engine.runner import RunResult, SinkBase, load_for_run, run_scenario
+from rimp_arm.errors import ScenarioError
+from rimp_arm.files import write_atomic, write_json_atomic
 from rimp_arm.identify import PathIdentification, identify_path
 from rimp_arm.model import HYDRAULIC_SCENES, JOINTS, physics_timestep
 from rimp_arm.plants import get_plant
-from rimp_arm.studies.cluster import run_jobs
+from rimp_arm.studies.cluster import JobStore, check_workers, run_jobs
 from rimp_arm.studies.reproduce3 import MISMATCH, claim_lines
 
 #: (label, controller, parameters): the laws compared, both sign forms of (23) and (26)
@@ -205,7 +210,7 @@ def _plots(out: Path, runs: Mapping[str, Mapping[str, RunResult]], events) -> li
         axes[3].legend(loc="upper left", fontsize=6, ncol=2, framealpha=0.6)
         fig.suptitle(f"{cond}: error at sampling instants (encoder LSB), events dashed")
         name = f"errors_{cond.replace(' ', '_').replace('%', 'pct').replace('-', 'minus')}.png"
-        fig.savefig(out / name, dpi=110)
+        write_atomic(out / name, lambda tmp, fig=fig: fig.savefig(tmp, format="png", dpi=110))
         plt.close(fig)
         files.append(name)
     return files
@@ -416,13 +421,16 @@ def _summary_of_identify(quick: bool) -> dict[str, Any]:
     return identify(duration=8.0 if quick else None).summary()
 
 
-def _map_section(out: Path, quick: bool, workers: int | None) -> tuple[list[str], dict]:
-    """The boundary map's report lines and its cells and verdicts (rimp_arm.studies.boundary); its
-    sweep table goes to out/boundary/results.parquet. The map always runs on a Dask cluster
-    (the sweep's), of `workers` processes or one per core."""
+def _map_section(
+    out: Path, quick: bool, workers: int | None, resume: bool = False, progress: bool | None = False
+) -> tuple[list[str], dict]:
+    """The boundary map's report lines and its cells and verdicts (rimp_arm.studies.boundary);
+    its sweep table goes to out/boundary/results.parquet (resume: the sweep's finished chunks
+    there are kept). The map always runs on a Dask cluster (the sweep's), of `workers`
+    processes or one per core."""
     from rimp_arm.studies.boundary import map_plot, report_lines, run_map
 
-    bm = run_map(quick, workers=workers or None, out=out / "boundary")
+    bm = run_map(quick, workers or None, out / "boundary", resume=resume, progress=progress)
     blob = {"cells": bm.cells, "verdicts": bm.verdicts, "duration_s": bm.duration_s}
     return report_lines(bm, map_plot(bm, out)), blob
 
@@ -442,9 +450,16 @@ class Section4:
     modes: dict[float, Any]
 
 
-def run_section4(quick: bool, workers: int | None, echo=print) -> Section4:
+def run_section4(
+    quick: bool,
+    workers: int | None,
+    echo: Callable[[str], None] = print,
+    store: JobStore | None = None,
+    progress: bool | None = False,
+) -> Section4:
     """Run every law in every condition (and the payload events on the variant), the slow
-    update of (26) and the fit of model (3); judge the claims. Nothing is written."""
+    update of (26) and the fit of model (3); judge the claims. Nothing is written but the
+    finished runs, into `store` (`cluster.run_jobs`) when given."""
     from rimp_arm.model import HOME_QPOS, RATED_PAYLOAD, RATED_PAYLOAD_KG, load_model
     from rimp_arm.studies.sizing import hydraulic_modes
 
@@ -459,7 +474,7 @@ def run_section4(quick: bool, workers: int | None, echo=print) -> Section4:
             jobs[(VARIANT, cond, label)] = (_run, CONDITIONS[cond], ctrl, params, quick, on_variant)
     jobs["table"] = (_table_convergence, quick)
     jobs["identify"] = (_summary_of_identify, quick)
-    done = run_jobs(jobs, workers)
+    done = run_jobs(jobs, workers, store, GROUPS["4"][0], progress)
     runs = {cond: {label: done[(cond, label)] for label, _, _ in LAWS} for cond in CONDITIONS}
     metrics = {c: {label: r.metrics for label, r in rs.items()} for c, rs in runs.items()}
     for cond, rs in runs.items():
@@ -601,56 +616,308 @@ TITLES = {
     "3": "# rimp-arm: reproduction of the paper's section-3 claims",
     "map": "# rimp-arm: where the sampled laws hold",
 }
+#: section -> its groups of jobs (`cluster.run_jobs`), as the interrupted report names them
+GROUPS = {"4": ("section 4",), "3": ("section 3", "section 3 tuning"), "map": ()}
+#: what `reproduce` keeps in --out besides the report: each finished job, and the options
+#: of the run (--resume needs the same)
+JOBS_DIR, MANIFEST = "jobs", "reproduce.json"
+
+
+@dataclass(frozen=True)
+class Options:
+    """What a reproduction's report depends on (kept in reproduce.json)."""
+
+    quick: bool = False
+    section: str = "all"
+    mismatch: float = MISMATCH
+    tuned: bool = False
+
+    def flags(self) -> str:
+        """The options as `rimp-arm reproduce` takes them, defaults left out."""
+        f = " --quick" if self.quick else ""
+        f += f" --section {self.section}" if self.section != "all" else ""
+        f += f" --mismatch {self.mismatch:g}" if self.mismatch != MISMATCH else ""
+        return f + (" --tuned" if self.tuned else "")
+
+
+@dataclass
+class _Study:
+    """A reproduction under way: where and how it runs, its finished jobs, and the report so
+    far (lines, metrics.json's content, the printed summary) of the sections finished."""
+
+    out: Path
+    opts: Options
+    workers: int | None
+    echo: Callable[[str], None]
+    progress: bool | None
+    resume: bool
+    store: JobStore
+    lines: list[str] = field(default_factory=list)
+    blob: dict[str, Any] = field(default_factory=dict)
+    summary: list[str] = field(default_factory=list)
+    finished: list[str] = field(default_factory=list)
+
+
+def _section4(st: _Study) -> None:
+    s4 = run_section4(st.opts.quick, st.workers, st.echo, st.store, st.progress)
+    st.lines += section4_lines(s4, st.opts.quick, _plots(st.out, s4.runs, _events_of(s4)))
+    st.blob.update(claims=s4.claims, identify=s4.ident, table_convergence=s4.slow)
+    st.blob["results"] = s4.metrics
+    st.summary += [*_intro_lines(s4, st.opts.quick), *_claims_lines(s4)]
+
+
+def _section3(st: _Study) -> None:
+    from rimp_arm.studies.reproduce3 import plots3, section3
+
+    o = st.opts
+    tuned_out = st.out if o.tuned else None
+    s3 = section3(o.quick, st.echo, st.workers, o.mismatch, tuned_out, st.store, st.progress)
+    s3_lines = s3["lines"] + [f"![{p}]({p})" for p in plots3(st.out, s3)] + [""]
+    st.lines += s3_lines if st.lines else [TITLES["3"], "", *s3_lines]
+    st.blob["section3"] = {"claims": s3["claims"], "results": s3["results"]}
+    st.summary += s3_lines[: s3_lines.index("### Results")] if "### Results" in s3_lines else []
+
+
+def _section_map(st: _Study) -> None:
+    st.echo("  the boundary map (on the sweep machinery)")
+    map_lines, st.blob["boundary"] = _map_section(
+        st.out, st.opts.quick, st.workers, st.resume, st.progress
+    )
+    st.lines += map_lines if st.lines else [TITLES["map"], "", *map_lines]
+    st.summary += [ln for ln in map_lines if ln.startswith("- ")]
+
+
+#: the sections in the order of the report
+SECTIONS: dict[str, Callable[[_Study], None]] = {
+    "4": _section4,
+    "3": _section3,
+    "map": _section_map,
+}
 
 
 def reproduce(
-    out: Path,
+    out: str | os.PathLike,
     quick: bool = False,
-    echo=print,
-    workers: int = 0,
+    echo: Callable[[str], None] = print,
+    workers: int | None = 0,
     section: str = "all",
     mismatch: float = MISMATCH,
     tuned: bool = False,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool | None = None,
 ) -> dict[str, Any]:
     """Run every law in every condition, one after another here (workers = 0), or in
     parallel on the sweeps' Dask LocalCluster with `workers` processes (None: one per core);
     write report.md, metrics.json and PNGs into out. The report is the same either way.
     section: "4" (the hydraulic arm's sampled-data laws), "map" (where they hold,
     `rimp_arm.studies.boundary`, on the sweep's cluster), "3" (the model-reference laws on
-    the electric arm, `rimp_arm.studies.reproduce3`, in this process) or "all".
+    the electric arm, `rimp_arm.studies.reproduce3`) or "all".
     mismatch: K(0)/K* of section 3's adaptive laws; tuned: also tune each of them under one
     budget (`reproduce3.tuned_laws`) and report default and tuned side by side.
+    Each finished run is kept in out/jobs/ as it completes (the map's in out/boundary/); on
+    KeyboardInterrupt report.md and metrics.json say what finished, marked interrupted, and
+    it is raised; resume=True runs only the rest and gives the uninterrupted report. An out
+    holding an earlier reproduce is refused unless resume or overwrite; every check comes
+    before any work (ScenarioError). progress: None a bar on a terminal, lines elsewhere.
     Returns metrics.json's content; its "summary" holds the lines `rimp-arm reproduce`
     prints (the claims of each section run)."""
-    out.mkdir(parents=True, exist_ok=True)
-    lines: list[str] = []
-    blob: dict[str, Any] = {"quick": quick}
-    summary: list[str] = []
-    if section in ("4", "all"):
-        s4 = run_section4(quick, workers, echo)
-        lines += section4_lines(s4, quick, _plots(out, s4.runs, _events_of(s4)))
-        blob.update(claims=s4.claims, identify=s4.ident, table_convergence=s4.slow)
-        blob["results"] = s4.metrics
-        summary += [*_intro_lines(s4, quick), *_claims_lines(s4)]
-    if section in ("3", "all"):
-        from rimp_arm.studies.reproduce3 import plots3, section3
+    out, opts = Path(out), Options(quick, section, mismatch, tuned)
+    check_reproduce(out, opts, workers, resume, overwrite)
+    st = _Study(out, opts, workers, echo, progress, resume, _start(out, opts, overwrite))
+    st.blob["quick"] = quick
+    try:
+        for name, run in SECTIONS.items():
+            if section in (name, "all"):
+                run(st)
+                st.finished.append(name)
+    except KeyboardInterrupt:
+        _write_interrupted(st)
+        raise
+    _write_report(st)
+    return {**st.blob, "summary": st.summary}
 
-        s3 = section3(quick, echo, workers, mismatch, out if tuned else None)
-        s3_lines = s3["lines"] + [f"![{p}]({p})" for p in plots3(out, s3)] + [""]
-        lines += s3_lines if lines else [TITLES["3"], "", *s3_lines]
-        blob["section3"] = {"claims": s3["claims"], "results": s3["results"]}
-        summary += s3_lines[: s3_lines.index("### Results")] if "### Results" in s3_lines else []
-    if section in ("map", "all"):
-        echo("  the boundary map (on the sweep machinery)")
-        map_lines, blob["boundary"] = _map_section(out, quick, workers)
-        lines += map_lines if lines else [TITLES["map"], "", *map_lines]
-        summary += [ln for ln in map_lines if ln.startswith("- ")]
-    opts = (" --quick" if quick else "") + (f" --section {section}" if section != "all" else "")
-    opts += " --tuned" if tuned else ""
-    lines += [f"Every metric: `metrics.json`. Command: `rimp-arm reproduce{opts} --out {out}`.", ""]
-    (out / "report.md").write_text("\n".join(lines))
-    (out / "metrics.json").write_text(json.dumps(blob, indent=2, allow_nan=True) + "\n")
-    return {**blob, "summary": summary}
+
+# --- the output folder: checks, the kept state, the reports ----------------------------------
+
+
+def check_reproduce(
+    out: Path, opts: Options, workers: int | None, resume: bool, overwrite: bool
+) -> None:
+    """Refuse before any work (ScenarioError naming the option and what is allowed): an
+    unknown section, a mismatch outside (0, 10], --tuned without section 3, a worker count
+    below 0, --resume with --overwrite, an --out that cannot be a writable directory, and
+    an --out with an earlier reproduce unless --resume (with the same options) or
+    --overwrite."""
+    if opts.section not in SECTIONS and opts.section != "all":
+        raise ScenarioError(f"--section {opts.section!r}: allowed: {', '.join(SECTIONS)}, all")
+    try:
+        m = float(opts.mismatch)
+    except (TypeError, ValueError):
+        m = float("nan")
+    if not 0.0 < m <= 10.0:  # NaN fails too
+        raise ScenarioError(f"--mismatch {opts.mismatch!r}: allowed: a number in (0, 10]")
+    if opts.tuned and opts.section not in ("3", "all"):
+        raise ScenarioError("--tuned: tunes section 3's laws; give it with --section 3 or all")
+    check_workers(None, workers, allowed_min=0)
+    if resume and overwrite:
+        raise ScenarioError(
+            "--resume and --overwrite: give one (finish the earlier reproduce, or replace it)"
+        )
+    check_out_dir("--out", out)
+    earlier = _manifest(out)
+    kept = ("report.md", "metrics.json", JOBS_DIR, MANIFEST)
+    if not any((out / name).exists() for name in kept) or overwrite:
+        return
+    if not resume:
+        state = earlier.get("state", "unknown") if earlier else "finished"
+        raise ScenarioError(
+            f"--out {out}: holds an earlier reproduce ({state}); give --resume to finish it, "
+            "--overwrite to replace it, or another --out"
+        )
+    if earlier is not None and earlier.get("options") != asdict(opts):
+        was = Options(**earlier["options"]).flags() or " the default options"
+        raise ScenarioError(
+            f"--resume: {out} holds a reproduce run with{was}; resume it with the same "
+            "options, or give --overwrite to replace it"
+        )
+
+
+def _manifest(out: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _write_manifest(out: Path, opts: Options, state: str) -> None:
+    write_json_atomic(out / MANIFEST, {"options": asdict(opts), "state": state})
+
+
+def _start(out: Path, opts: Options, overwrite: bool) -> JobStore:
+    """The output folder made ready (on overwrite without the earlier run's report and
+    kept jobs; the map's folder is replaced by its sweep); the store of finished jobs."""
+    if overwrite:
+        shutil.rmtree(out / JOBS_DIR, ignore_errors=True)
+        for name in ("report.md", "metrics.json"):
+            (out / name).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_manifest(out, opts, "running")
+    return JobStore(out / JOBS_DIR)
+
+
+def _write_text(path: Path, text: str) -> None:
+    write_atomic(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def _write_report(st: _Study) -> None:
+    lines = [
+        *st.lines,
+        f"Every metric: `metrics.json`. Command: `rimp-arm reproduce{st.opts.flags()} "
+        f"--out {st.out}`.",
+        "",
+    ]
+    _write_text(st.out / "report.md", "\n".join(lines))
+    write_json_atomic(st.out / "metrics.json", st.blob)
+    _write_manifest(st.out, st.opts, "done")
+
+
+def _label(key: Any) -> str:
+    return " / ".join(map(str, key)) if isinstance(key, tuple) else str(key)
+
+
+def _parts(st: _Study) -> list[tuple[str, str]]:
+    """(part, how much of it finished) for each section asked for."""
+    from rimp_arm.studies.boundary import map_size
+
+    rows = []
+    for name in SECTIONS:
+        if st.opts.section not in (name, "all"):
+            continue
+        if name in st.finished:
+            rows.append((f"section {name}", "all (its report below)"))
+            continue
+        for group in GROUPS[name]:
+            planned = st.store.planned.get(group)
+            got = len(st.store.finished.get(group, {}))
+            rows.append((group, "not started" if planned is None else f"{got} of {len(planned)}"))
+        if name == "map":
+            table = st.out / "boundary" / "results.parquet"
+            n = len(_read_parquet(table)) if table.is_file() else None
+            total = map_size(st.opts.quick)
+            state = "not started" if n is None else f"{n} of {total} simulations"
+            rows.append(("map (`boundary/results.parquet`)", state))
+    return rows
+
+
+def _read_parquet(path: Path):
+    import pandas as pd
+
+    return pd.read_parquet(path)
+
+
+def _finished_runs(st: _Study) -> tuple[list[str], dict[str, dict[str, Any]]]:
+    """Table rows and metrics of the finished jobs of the sections that did not finish."""
+    rows: list[str] = []
+    blob: dict[str, dict[str, Any]] = {}
+    for name, groups in GROUPS.items():
+        for group in groups if name not in st.finished else ():
+            for key, result in st.store.finished.get(group, {}).items():
+                runs = result if isinstance(result, list) else [result]
+                for i, r in enumerate(runs):
+                    label = _label(key) + (f" [{i}]" if len(runs) > 1 else "")
+                    m = getattr(r, "metrics", None)
+                    blob.setdefault(group, {})[label] = m if m is not None else "finished"
+                    rows.append(f"| {group} | {label} | {_run_cells(m)} |")
+    return rows, blob
+
+
+def _run_cells(m: Mapping[str, Any] | None) -> str:
+    if m is None:
+        return "- | - | -"
+
+    def f3(key: str, scale: float, f: str) -> str:
+        vals = [m["joints"][j].get(key) for j in JOINTS]
+        return " / ".join("n/a" if v is None else format(v * scale, f) for v in vals)
+
+    tool = m.get("tool_path_rms_mm")
+    tool_s = "n/a" if tool is None else f"{tool:.2f}"
+    within = f3("within_1lsb_after_settle", 100, ".1f")
+    return f"{within} | {f3('rms_error_lsb', 1, '.2f')} | {tool_s}"
+
+
+def _write_interrupted(st: _Study) -> None:
+    """report.md and metrics.json of what finished, marked interrupted: the sections that
+    finished in full, and the finished runs of the others (no claim of theirs judged)."""
+    rows, partial = _finished_runs(st)
+    lines = [
+        "# rimp-arm: reproduction interrupted",
+        "",
+        "**Interrupted** before it finished: this report holds what finished and judges no "
+        f"claim of a section that did not. `rimp-arm reproduce{st.opts.flags()} --resume "
+        f"--out {st.out}` runs the rest (the runs kept in `{JOBS_DIR}/` are not run again) "
+        "and writes the whole report.",
+        "",
+        "| part | finished |",
+        "|---|---|",
+        *(f"| {part} | {state} |" for part, state in _parts(st)),
+        "",
+        *st.lines,
+    ]
+    if rows:
+        lines += [
+            "## Finished runs of the sections that did not finish",
+            "",
+            "| part | run | within 1 LSB after settle (%) | RMS (LSB) | tool path RMS (mm) |",
+            "|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
+    _write_text(st.out / "report.md", "\n".join(lines))
+    blob = {**st.blob, "interrupted": True, "finished": partial}
+    write_json_atomic(st.out / "metrics.json", blob)
+    _write_manifest(st.out, st.opts, "interrupted")
 
 
 def _events_of(s4: Section4) -> dict[str, list]:
@@ -658,12 +925,31 @@ def _events_of(s4: Section4) -> dict[str, list]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from rimp_arm.config.options import Interrupted
+
     out = Path(args.out)
     echo = (lambda *a: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
-    blob = reproduce(out, args.quick, echo, args.workers, args.section, args.mismatch, args.tuned)
+    opts = (args.quick, echo, args.workers, args.section, args.mismatch, args.tuned)
+    with Interrupted() as interrupted:
+        try:
+            blob = reproduce(
+                out,
+                *opts,
+                resume=args.resume,
+                overwrite=args.overwrite,
+                progress=False if args.quiet else None,
+            )
+        except KeyboardInterrupt:
+            name = signal.Signals(interrupted.signal or signal.SIGINT).name
+            print(
+                f"\nrimp-arm reproduce: {name}: interrupted; what finished is in "
+                f"{out / 'report.md'}; --resume runs the rest",
+                file=sys.stderr,
+            )
+            return 130
     print("\n".join(blob["summary"]).strip())
     print(f"\nreport: {out / 'report.md'}")
-    return 0 if blob else 1
+    return 0
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -729,7 +1015,13 @@ def _mismatch(text: str) -> float:
 
 
 def add_parsers(sub) -> None:
-    from rimp_arm.config.options import add_set, command
+    """Register `rimp-arm reproduce` and `rimp-arm identify` on the CLI's subparsers."""
+    _add_reproduce(sub)
+    _add_identify(sub)
+
+
+def _add_reproduce(sub) -> None:
+    from rimp_arm.config.options import command
 
     r = command(
         sub,
@@ -767,8 +1059,22 @@ def add_parsers(sub) -> None:
         help="section 3: also tune every adaptive law under one budget (Optuna) and report "
         "default and tuned side by side",
     )
-    r.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    r.add_argument(
+        "--resume",
+        action="store_true",
+        help="finish an interrupted reproduce in --out: run only what is not in its jobs/ "
+        "folder (the same options are needed); the report is that of an uninterrupted run",
+    )
+    r.add_argument("--overwrite", action="store_true", help="replace an earlier reproduce in --out")
+    r.add_argument(
+        "--quiet", action="store_true", help="print only the claims: no progress on stderr"
+    )
     r.set_defaults(func=cmd_reproduce)
+
+
+def _add_identify(sub) -> None:
+    from rimp_arm.config.options import add_set, command
+
     i = command(
         sub,
         "identify",

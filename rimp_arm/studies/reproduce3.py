@@ -32,7 +32,7 @@ from rimp_arm.engine.loading import load_batch
 from rimp_arm.engine.runner import RunResult, load_for_run, run_scenario
 from rimp_arm.model import JOINTS, physics_timestep
 from rimp_arm.studies import section3_signals as sig
-from rimp_arm.studies.cluster import run_jobs
+from rimp_arm.studies.cluster import JobStore, run_jobs
 
 #: K(0) / K* of every adaptive law (and of the fixed law it is compared with)
 MISMATCH = 0.5
@@ -591,35 +591,55 @@ TUNE_BUDGET = {"trials": 32, "batch": 16}
 TUNE_BUDGET_QUICK = {"trials": 8, "batch": 8}
 
 
-def tuned_laws(
-    out: Path, quick: bool, mismatch: float, workers: int | None, echo=print
-) -> tuple[list[str], dict[str, Any]]:
-    """Tune each adaptive law's declared parameters under one budget (`rimp_arm.studies.
-    tune`); the report's side-by-side table of default and tuned RMS e (LSB)."""
+def _tune_law(out: Path, label: str, quick: bool, mismatch: float, workers: int | None, echo):
+    """One adaptive law tuned under the report's budget (its study in out/tune/<law>)."""
     import shutil
 
     from rimp_arm.studies import tune as T
 
-    budget = TUNE_BUDGET_QUICK if quick else TUNE_BUDGET
+    law = next(law for lab, law, _ in LAWS3 if lab == label)
+    where = out / "tune" / law
+    shutil.rmtree(where, ignore_errors=True)  # this report's own study, made anew
+    start = {f"controller.{k}": v for k, v in start_gains(law, mismatch).items()}
     over = {"scenario.duration": 4.0} if quick else {}
+    return T.tune(
+        law,
+        TUNE_TRAIN,
+        TUNE_HELDOUT,
+        "rms_e",
+        T.declared_space(law),
+        where,
+        **(TUNE_BUDGET_QUICK if quick else TUNE_BUDGET),
+        overrides={**start, **over},
+        workers=workers or 0,
+        echo=echo,
+    )
+
+
+def tuned_laws(
+    out: Path,
+    quick: bool,
+    mismatch: float,
+    workers: int | None,
+    echo=print,
+    store: JobStore | None = None,
+) -> tuple[list[str], dict[str, Any]]:
+    """Tune each adaptive law's declared parameters under one budget (`rimp_arm.studies.
+    tune`); the report's side-by-side table of default and tuned RMS e (LSB). Each law's
+    result goes into `store` when given; one kept there is not tuned again."""
+    from rimp_arm.studies import tune as T
+
+    budget = TUNE_BUDGET_QUICK if quick else TUNE_BUDGET
+    group = "section 3 tuning"
+    what = {label: (_tune_law, label, quick, mismatch) for label in ADAPTIVE}  # its identity
+    kept = store.load(group, what) if store is not None else {}
     rows, blob = [], {}
     for label in ADAPTIVE:
-        law = next(law for lab, law, _ in LAWS3 if lab == label)
-        where = out / "tune" / law
-        shutil.rmtree(where, ignore_errors=True)  # this report's own study, made anew
-        start = {f"controller.{k}": v for k, v in start_gains(law, mismatch).items()}
-        res = T.tune(
-            law,
-            TUNE_TRAIN,
-            TUNE_HELDOUT,
-            "rms_e",
-            T.declared_space(law),
-            where,
-            **budget,
-            overrides={**start, **over},
-            workers=workers or 0,
-            echo=echo,
-        )
+        res = kept.get(label)
+        if res is None:
+            res = _tune_law(out, label, quick, mismatch, workers, echo)
+            if store is not None:
+                store.put(group, label, what[label], res)
         blob[label] = {"best": res.best, "table": res.table, "trials": res.ntrials}
 
         def fmt(v: float) -> str:
@@ -657,12 +677,15 @@ def section3(
     workers: int | None = 0,
     mismatch: float = MISMATCH,
     tuned_out: Path | None = None,
+    store: JobStore | None = None,
+    progress: bool | None = False,
 ) -> dict[str, Any]:
     """Run the section-3 experiments (here with workers = 0, else on a Dask LocalCluster)
-    and judge them; returns {lines (report markdown), claims, results, plot_runs}."""
+    and judge them; returns {lines (report markdown), claims, results, plot_runs}. Each
+    finished run goes into `store` when given (`cluster.run_jobs`), and so do the tunings."""
     jobs = _jobs(quick, mismatch)
     echo(f"  section 3: {len(jobs)} runs")
-    done = _unbatch(run_jobs(jobs, workers))
+    done = _unbatch(run_jobs(jobs, workers, store, "section 3", progress))
     conds = [k[1] for k in done if k[0] == "c"]
     runs = {c: {lab: done["c", c, lab] for lab, _, _ in LAWS3} for c in dict.fromkeys(conds)}
     claims = [_claim_a1(done, mismatch), _claim_a2(done)]
@@ -689,7 +712,7 @@ def section3(
     }
     lines = _lines3(claims, tables, mismatch)
     if tuned_out is not None:
-        tuned_lines, results["tuned"] = tuned_laws(tuned_out, quick, mismatch, workers, echo)
+        tuned_lines, results["tuned"] = tuned_laws(tuned_out, quick, mismatch, workers, echo, store)
         lines += tuned_lines
     return {
         "lines": lines,
@@ -698,6 +721,13 @@ def section3(
         "plot_runs": {"a": {n: done["a2", n] for n in H_PAIRS}, "pick": runs["pick-up 4 kg"]},
         "adaptation": adapt,
     }
+
+
+def _save_png(fig, path: Path) -> None:
+    """A temporary file, then renamed: an interrupt never leaves half a PNG."""
+    from rimp_arm.files import write_atomic
+
+    write_atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
 
 
 def plots3(out: Path, s3: Mapping[str, Any]) -> list[str]:
@@ -723,7 +753,7 @@ def plots3(out: Path, s3: Mapping[str, Any]) -> list[str]:
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncol=5, fontsize=8)
         fig.suptitle(f"{name}: model-following error")
-        fig.savefig(out / f"{name}.png", dpi=110)
+        _save_png(fig, out / f"{name}.png")
         plt.close(fig)
         files.append(f"{name}.png")
     conds = dict.fromkeys(c for c, _ in s3["adaptation"])
@@ -750,7 +780,7 @@ def plots3(out: Path, s3: Mapping[str, Any]) -> list[str]:
         handles, labels = axes[0, 0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8)
         fig.suptitle(f"{cond}: gains K(t) against K*(t)")
-        fig.savefig(out / f"{name}.png", dpi=110)
+        _save_png(fig, out / f"{name}.png")
         plt.close(fig)
         files.append(f"{name}.png")
     return files
