@@ -53,6 +53,11 @@ def _log_sinks(args: argparse.Namespace) -> tuple[list, list[str]]:
     where: list[str] = []
     if args.plot and Path(args.plot).suffix.lower() != ".png":
         raise ScenarioError(f"--plot {args.plot}: the figure is a PNG; give a path ending in .png")
+    if args.rrd and Path(args.rrd).suffix.lower() != ".rrd":  # `view` opens .rrd files only
+        raise ScenarioError(
+            f"--rrd {args.rrd}: a Rerun recording; give a path ending in .rrd (an MCAP log "
+            "is --mcap)"
+        )
     if args.mcap or args.rrd or args.spawn or args.connect is not None or args.plot:
         from rimp_arm import logs
     if args.mcap:

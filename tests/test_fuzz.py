@@ -75,3 +75,15 @@ def test_reproducing_examples_of_the_issue(argv, message):
         assert code == 0, err
     else:
         assert code == 2 and message in err, (code, err)
+
+
+def test_rrd_must_be_a_rerun_recording(tmp_path):
+    """Issue 22: `--rrd run.mcap` was accepted and then `view` refused the file. Now exit 2
+    before the run, naming --rrd and what is allowed; the negative control, a .rrd path,
+    runs and writes the recording."""
+    argv = ["run", "painting_line", "--quiet", "--set", "scenario.duration=0.5", "--rrd"]
+    code, err = run_cli([*argv, str(tmp_path / "run.mcap")])
+    assert code == 2 and "--rrd" in err and "ending in .rrd" in err, (code, err)
+    assert not (tmp_path / "run.mcap").exists()
+    code, err = run_cli([*argv, str(tmp_path / "run.rrd")])
+    assert code == 0 and (tmp_path / "run.rrd").stat().st_size > 0, (code, err)

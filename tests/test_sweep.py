@@ -393,6 +393,54 @@ def test_bad_input_exits_2_naming_the_key(argv, message, capsys, tmp_path):
         sweep_mod.parse_distribution("k", "normal(1, 0)")
 
 
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--workers", "-3"], "--workers -3: must be an integer >= 1"),
+        (["--seed", "-1"], r"--seed -1: must be an integer >= 0"),
+        (["--out", "/proc/rimp-arm-test"], r"--out /proc/rimp-arm-test: cannot write in /proc"),
+        (["--out", "FILE"], r"--out .*FILE: is a file; give a directory"),
+        (["--out", "FILE/sub"], r"--out .*FILE/sub: .*FILE is a file, not a directory"),
+        (["--resume", "--overwrite"], "--resume and --overwrite: give one"),
+        (
+            ["--grid", "plant.payload_mass=10,20", "--random", "plant.payload_mass=uniform(1,2)"],
+            r"--random plant.payload_mass: also given as --grid",
+        ),
+    ],
+)
+def test_exit_2_before_any_work(argv, message, capsys, tmp_path, monkeypatch):
+    """Issue 22's cases (each once exited 1 after work, with numpy's or the OS's message,
+    or asked for --samples instead of naming the conflict): exit 2 naming the option,
+    before the sweep is planned (the plan is replaced by one that fails if reached) and
+    before --out is made."""
+    monkeypatch.setattr(sweep_mod, "plan", _no_plan)
+    (tmp_path / "FILE").write_text("a file")
+    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
+    base = ["sweep", "pressure_drop", "--set", "scenario.duration=1.0", "--quiet"]
+    assert cli.main([*base, "--out", str(tmp_path / "new"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and "Traceback" not in err, err
+    assert not (tmp_path / "new").exists()
+
+
+def _no_plan(*args, **kwargs):
+    raise AssertionError("the sweep was planned")
+
+
+def test_the_early_checks_let_good_input_through(capsys, tmp_path, monkeypatch):
+    """Negative control of the test above: good input does reach the plan, a numpy
+    integer seed and worker count included."""
+    monkeypatch.setattr(sweep_mod, "plan", _no_plan)
+    base = ["sweep", "pressure_drop", "--set", "scenario.duration=1.0", "--quiet"]
+    assert cli.main([*base, "--out", str(tmp_path), "--seed", "0", "--workers", "1"]) == 1
+    assert "the sweep was planned" in capsys.readouterr().err
+    with pytest.raises(AssertionError, match="planned"):
+        rimp_arm.sweep("pressure_drop", seed=np.int64(3), workers=np.int64(1), out=tmp_path)
+    for bad in (-1, 1.5, "3", True):
+        with pytest.raises(ScenarioError, match="--seed"):
+            sweep_mod.check_seed(bad)
+
+
 def test_value_lists_and_the_exported_function():
     """--grid values split at top-level commas (per-joint lists stay whole); importing the
     submodule does not replace the exported function."""

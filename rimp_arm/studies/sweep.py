@@ -14,6 +14,7 @@ imports this module (to export `sweep`); it loads no more than rimp_arm.model al
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -174,6 +175,25 @@ def _as_distribution(key: str, spec: Any) -> Distribution:
     raise _error(f"random {key}: must be a string {DISTRIBUTIONS} or a tuple like it")
 
 
+def check_keys(grid: Mapping[str, Any], random: Mapping[str, Any]) -> None:
+    """A key is swept one way: on the grid or drawn, not both."""
+    for key in random:
+        if key in grid:
+            raise _error(f"--random {key}: also given as --grid; sweep a key one way")
+
+
+def check_seed(seed: Any) -> None:
+    """The draws' seed: an integer >= 0 (what numpy's PCG64 takes); numpy integers too."""
+    import operator
+
+    try:
+        ok = not isinstance(seed, bool) and operator.index(seed) >= 0
+    except TypeError:
+        ok = False
+    if not ok:
+        raise _error(f"--seed {seed!r}: must be an integer >= 0")
+
+
 def sweep_points(
     grid: Mapping[str, Sequence[Any]],
     random: Mapping[str, Distribution],
@@ -187,9 +207,8 @@ def sweep_points(
     `samples` draws of the random keys; the draws come from one numpy PCG64 stream seeded
     with `seed`, key by key in the order given, in the driver: the table does not depend
     on chunking, workers or completion order. Drawn times are rounded to `timestep` (s)."""
-    for key in random:
-        if key in grid:
-            raise _error(f"--random {key}: also given as --grid; sweep a key one way")
+    check_keys(grid, random)
+    check_seed(seed)
     if random and samples < 1:
         raise _error(f"--samples {samples}: must be an integer >= 1")
     if not random and samples != 1:
@@ -496,48 +515,68 @@ def sweep(
     versions."""
     import rimp_arm.model  # noqa: F401  (builds the plugin once here, before workers import it)
 
-    if out is not None and not resume and not overwrite:
-        _refuse_earlier(Path(out))
+    _check_run(out, scheduler, workers, resume, overwrite)
     ctrls, keys, points, sample_idx = _points(
         scenario, controllers, grid, random, samples, seed, overrides
     )
     chunks = plan(scenario, ctrls, keys, points, dict(overrides or {}), chunk_size, seed, note)
-    tmpdir = None
-    if out is None:
-        tmpdir = tempfile.TemporaryDirectory(prefix="rimp-sweep-")
-        out = tmpdir.name
-    out = Path(out)
-    parts = out / "parts"
-    parts.mkdir(parents=True, exist_ok=True)
-    wanted = {c.id for c in chunks}
-    if not resume:  # a fresh sweep: our own part files of an earlier one go
-        for f in parts.glob("chunk-*.parquet"):
-            f.unlink()
-    done = {f.stem[len("chunk-") :] for f in parts.glob("chunk-*.parquet")} & wanted
-    todo = [c for c in chunks if c.id not in done]
-    total = sum(len(c.points) for c in chunks)
-    bar = _Progress(total, total - sum(len(c.points) for c in todo), len(todo), progress)
-    failed: list[dict[str, Any]] = []
-    interrupted = False
-    try:
-        if todo:
-            run = (todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
-            interrupted = _on_cluster(scheduler, workers, run, bar)
-        prov = provenance(scenario, ctrls, grid, random, samples, seed, overrides)
+    prov = provenance(scenario, ctrls, grid, random, samples, seed, overrides)
+    with _folder(out) as (out, kept):
+        parts, todo = _todo(out, chunks, resume)
+        total = sum(len(c.points) for c in chunks)
+        bar = _Progress(total, total - sum(len(c.points) for c in todo), len(todo), progress)
+        failed: list[dict[str, Any]] = []
+        run = (todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
+        interrupted = bool(todo) and _on_cluster(scheduler, workers, run, bar)
         df = _merge(out, chunks, parts, prov)
-        if tmpdir is None:
+        if kept:
             _atomic(out / "failed.json", lambda p: Path(p).write_text(_json(failed) + "\n"))
             if not interrupted:
                 write_summary(df, out, keys, failed, scenario, seed, prov)
-        df.attrs["failed"] = failed
-        df.attrs["chunks_run"] = len(todo) - len(failed)
+        df.attrs.update(failed=failed, chunks_run=len(todo) - len(failed))
         df.attrs["chunks_skipped"] = len(chunks) - len(todo)
-        if interrupted:
-            raise KeyboardInterrupt
-        return df
-    finally:
-        if tmpdir is not None:
-            tmpdir.cleanup()
+    if interrupted:
+        raise KeyboardInterrupt
+    return df
+
+
+@contextlib.contextmanager
+def _folder(out):
+    """(the sweep's folder, whether it is kept): `out`, or with out None a temporary
+    directory removed afterwards."""
+    if out is not None:
+        yield Path(out), True
+        return
+    with tempfile.TemporaryDirectory(prefix="rimp-sweep-") as tmp:
+        yield Path(tmp), False
+
+
+def _check_run(out, scheduler: str | None, workers: int | None, resume: bool, overwrite: bool):
+    """Before any work: the worker count, --resume against --overwrite, an --out that can
+    be a writable directory and holds no earlier sweep (unless resume or overwrite)."""
+    from rimp_arm.config.options import check_out_dir
+    from rimp_arm.studies.cluster import check_workers
+
+    check_workers(scheduler, workers)
+    if resume and overwrite:
+        raise _error("--resume and --overwrite: give one (finish the earlier sweep, or replace it)")
+    if out is not None:
+        check_out_dir("--out", out)
+        if not resume and not overwrite:
+            _refuse_earlier(Path(out))
+
+
+def _todo(out: Path, chunks: list[Chunk], resume: bool) -> tuple[Path, list[Chunk]]:
+    """The part files' folder and the chunks without one (all of them unless resume: a
+    fresh sweep removes our own part files of an earlier one)."""
+    parts = out / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    wanted = {c.id for c in chunks}
+    if not resume:
+        for f in parts.glob("chunk-*.parquet"):
+            f.unlink()
+    done = {f.stem[len("chunk-") :] for f in parts.glob("chunk-*.parquet")} & wanted
+    return parts, [c for c in chunks if c.id not in done]
 
 
 def _points(scenario, controllers, grid, random, samples, seed, overrides):
@@ -940,6 +979,8 @@ def cmd_sweep(args) -> int:
     from rimp_arm.config.options import Interrupted, parse_sets
 
     random = parse_random(args.random)
+    grid = parse_grid(args.grid)
+    check_keys(grid, random)  # before asking for --samples: the conflict is the error
     if random and args.samples is None:
         raise _error("--random: give --samples N (the draws per grid point)")
     seen: set[str] = set()
@@ -954,7 +995,7 @@ def cmd_sweep(args) -> int:
             df = sweep(
                 args.scenario,
                 controllers=args.controller or None,
-                grid=parse_grid(args.grid),
+                grid=grid,
                 random=random,
                 samples=args.samples if args.samples is not None else 1,
                 seed=args.seed,
