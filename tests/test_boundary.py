@@ -112,3 +112,17 @@ def test_the_map_reruns_into_the_same_folder(tmp_path):
     )
     assert len(again["boundary"]["cells"]) == 24 and again["boundary"] == blob["boundary"]
     assert (tmp_path / "boundary" / "results.parquet").is_file()
+
+
+def test_cell_labels_read_95_only_when_the_cell_meets_the_claim():
+    """The map's table rounds down (issue 22: 94.6% read "95" without the star), so that a
+    label of 95 or more is always starred; 57% stays 57 (0.57 * 100 is 56.999...)."""
+    from rimp_arm.studies.boundary import _cell_text
+
+    def text(w: float, resolved: bool = True) -> str:
+        c = {"worst_within_1lsb": w, "meets": w >= 0.95, "resolved": resolved}
+        return _cell_text({**c, "lowest_mode_hz": 12.3})
+
+    assert text(0.946) == "94 (12)" and text(0.95) == "95* (12)"
+    assert text(0.57) == "57 (12)" and text(1.0, resolved=False) == "100* x (12)"
+    assert f"{100 * 0.946:.0f}" == "95"  # the negative control: what it printed before

@@ -491,3 +491,27 @@ def test_an_earlier_sweep_is_kept_and_the_table_keeps_its_provenance(cluster, tm
     assert meta["rimp_arm_version"] == rimp_arm.__version__
     summary = (out / "summary.md").read_text()
     assert "`scenario.duration=1.0`" in summary and meta["scenario_sha256"][:16] in summary
+
+
+def test_the_map_labels_round_with_the_threshold_and_show_mpa_and_kg(tmp_path):
+    """Issue 22: a cell of 94.6% printed "95%" without the star, and the axes in Pa. A
+    cell reads 95% or more only when starred (labels rounded down), supply pressures in
+    MPa and payloads in kg; the old label (the negative control) reads 95 for 94.6%."""
+    within = {(11.2e6, 10.0): 0.946, (11.2e6, 40.0): 0.95, (14e6, 10.0): 0.57, (14e6, 40.0): 1.0}
+    joints = ("waist", "shoulder", "elbow")
+    rows = [
+        {"controller": "fixed_p", "plant.supply_pressure": p, "plant.payload_mass": kg}
+        | {f"joints.{j}.within_1lsb": (w if j == "elbow" else 1.0) for j in joints}
+        for (p, kg), w in within.items()
+    ]
+    rm = sweep_mod.robustness_map(pd.DataFrame(rows), "plant.supply_pressure", "plant.payload_mass")
+    assert rm["xlabels"] == ["11.2", "14"] and rm["ylabels"] == ["10", "40"]
+    lines = sweep_mod._map_lines(rm, tmp_path)
+    assert "| plant.payload_mass (kg) \\ plant.supply_pressure (MPa) | 11.2 | 14 |" in lines
+    assert "| 10 | 94% | 57% |" in lines and "| 40 | 95% * | 100% * |" in lines
+    assert "**fixed_p**: 2 of 4 cells robust" in lines
+    assert f"{100 * 0.946:.0f}%" == "95%"  # what it printed before
+    labels = [sweep_mod.pct_label(v) for v in (0.9499, 0.95, 0.57, 0.0)]
+    assert labels == ["94%", "95%", "57%", "0%"]
+    assert sweep_mod.axis_name("events.1.t") == "events.1.t (s)"
+    assert sweep_mod.axis_name("plant.actuator_scale") == "plant.actuator_scale"

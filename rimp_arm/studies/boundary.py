@@ -376,8 +376,9 @@ def _cell_table(bm: BoundaryMap) -> list[str]:
     periods = sorted({c["period_s"] for c in bm.cells})
     payloads = sorted({c["payload_kg"] for c in bm.cells})
     lines = [
-        "Worst joint within 1 LSB after settle (%), per law, period and payload, over the "
-        "sizings (column: actuator_scale; in brackets the lowest mode in Hz):",
+        "Worst joint within 1 LSB after settle (%, rounded down), per law, period and "
+        "payload, over the sizings (column: actuator_scale; in brackets the lowest mode in "
+        "Hz):",
         "",
         "| law | period | payload | " + " | ".join(f"{s:g}" for s in scales) + " |",
         "|" + "---|" * (3 + len(scales)),
@@ -404,8 +405,11 @@ def _cell_table(bm: BoundaryMap) -> list[str]:
 def _cell_text(c: dict[str, Any] | None) -> str:
     if c is None:
         return "-"
+    from rimp_arm.studies.sweep import pct_label
+
     mark = ("*" if c["meets"] else "") + ("" if c["resolved"] else " x")
-    return f"{100 * c['worst_within_1lsb']:.0f}{mark} ({c['lowest_mode_hz']:.0f})"
+    # rounded down: a cell reads 95 or more only when it meets the claim
+    return f"{pct_label(c['worst_within_1lsb'])[:-1]}{mark} ({c['lowest_mode_hz']:.0f})"
 
 
 def statement(bm: BoundaryMap) -> list[str]:

@@ -726,6 +726,33 @@ def _merge(out: Path, chunks: list[Chunk], parts: Path, prov: dict | None = None
 # --------------------------------------------------------------------------- summary, plots
 
 ROBUST_WITHIN = 0.95
+#: the units the robustness map shows a swept key in: key -> (unit, factor from SI)
+UNITS = {
+    "plant.supply_pressure": ("MPa", 1e-6),
+    "plant.payload_mass": ("kg", 1.0),
+    "controller.period": ("ms", 1e3),
+    "scenario.duration": ("s", 1.0),
+}
+_EVENT_TIME = re.compile(r"^events\.\d+\.t$")
+
+
+def display_unit(key: str) -> tuple[str, float]:
+    """(unit, factor) a swept key's values are shown in: MPa for pressures, kg, ms for
+    the period, s for times; ("", 1) for a key without a unit (a scale)."""
+    if _EVENT_TIME.match(key):
+        return "s", 1.0
+    return UNITS.get(key, ("", 1.0))
+
+
+def axis_name(key: str) -> str:
+    unit = display_unit(key)[0]
+    return f"{key} ({unit})" if unit else key
+
+
+def pct_label(v: float) -> str:
+    """A fraction as a whole percentage rounded down, so that a cell reads 95% or more
+    only when it is at least ROBUST_WITHIN (94.6% reads 94%, never an unstarred 95%)."""
+    return f"{math.floor(100 * v + 1e-9):d}%"  # 1e-9: 0.57 * 100 is 56.999...
 
 
 def _numeric(df: pd.DataFrame, key: str) -> bool:
@@ -747,9 +774,10 @@ def _cells(values: np.ndarray, nbin: int = 8) -> tuple[np.ndarray, list[str]]:
 
 def robustness_map(df: pd.DataFrame, kx: str, ky: str) -> dict[str, Any]:
     """Per law, over cells of (kx, ky): the fraction of sampling instants within 1 LSB,
-    pooled over the cell's runs, of the worst joint; a cell is robust when >= 95%."""
-    ix, xl = _cells(df[kx].to_numpy(float))
-    iy, yl = _cells(df[ky].to_numpy(float))
+    pooled over the cell's runs, of the worst joint; a cell is robust when >= 95%. The
+    cells' labels are in the keys' display units (`display_unit`: MPa, kg, ms)."""
+    ix, xl = _cells(df[kx].to_numpy(float) * display_unit(kx)[1])
+    iy, yl = _cells(df[ky].to_numpy(float) * display_unit(ky)[1])
     within = np.stack([df[f"joints.{j}.within_1lsb"].to_numpy(float) for j in JOINTS], 1)
     laws = list(dict.fromkeys(df["controller"]))
     maps = {}
@@ -796,7 +824,7 @@ def _plots(df: pd.DataFrame, out: Path, keys: list[str]) -> list[str]:
             ax.axis("off")
         axes[0].legend(fontsize=7)
         name = f"metrics_vs_{_safe(key)}.png"
-        fig.savefig(out / name, dpi=90)
+        _atomic(out / name, lambda tmp, fig=fig: fig.savefig(tmp, format="png", dpi=90))
         files.append(name)
     return files
 
@@ -821,19 +849,20 @@ def _map_plot(rm: dict[str, Any], out: Path) -> str:
         for (cy, cx), v in np.ndenumerate(g):
             if np.isfinite(v):
                 mark = " *" if v >= ROBUST_WITHIN else ""
-                ax.text(cx, cy, f"{100 * v:.0f}{mark}", ha="center", va="center", fontsize=7)
+                label = pct_label(v)[:-1] + mark
+                ax.text(cx, cy, label, ha="center", va="center", fontsize=7)
                 if mark:  # the robust region: cells outlined
                     ax.add_patch(
                         Rectangle((cx - 0.5, cy - 0.5), 1, 1, fill=False, lw=2, ec="black")
                     )
         ax.set_xticks(range(len(rm["xlabels"])), rm["xlabels"], rotation=45, fontsize=7)
         ax.set_yticks(range(len(rm["ylabels"])), rm["ylabels"], fontsize=7)
-        ax.set_xlabel(rm["x"])
-        ax.set_ylabel(rm["y"])
+        ax.set_xlabel(axis_name(rm["x"]))
+        ax.set_ylabel(axis_name(rm["y"]))
         ax.set_title(f"{law}: * = >= 95% within 1 LSB", fontsize=9)
     fig.colorbar(im, ax=list(axes), label="within 1 LSB, worst joint")
     name = f"robustness_{_safe(rm['x'])}__{_safe(rm['y'])}.png"
-    fig.savefig(out / name, dpi=90)
+    _atomic(out / name, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
     return name
 
 
@@ -859,7 +888,7 @@ def _map_lines(rm: dict[str, Any], out: Path) -> list[str]:
         f"## Robustness map: {rm['x']} x {rm['y']}",
         "",
         "Per cell, the pooled fraction of sampling instants within 1 LSB of the worst "
-        "joint; robust (*) where >= 95%.",
+        "joint, in whole percent rounded down; robust (*) where >= 95%.",
         "",
         f"![robustness map]({name})",
         "",
@@ -869,12 +898,12 @@ def _map_lines(rm: dict[str, Any], out: Path) -> list[str]:
         lines += [
             f"**{law}**: {ok} of {int(np.isfinite(g).sum())} cells robust",
             "",
-            f"| {rm['y']} \\ {rm['x']} | " + " | ".join(rm["xlabels"]) + " |",
+            f"| {axis_name(rm['y'])} \\ {axis_name(rm['x'])} | " + " | ".join(rm["xlabels"]) + " |",
             "|---" * (len(rm["xlabels"]) + 1) + "|",
         ]
         for cy, label in reversed(list(enumerate(rm["ylabels"]))):
             cells = [
-                "" if not np.isfinite(v) else f"{100 * v:.0f}%" + (" *" if v >= 0.95 else "")
+                "" if not np.isfinite(v) else pct_label(v) + (" *" if v >= ROBUST_WITHIN else "")
                 for v in g[cy]
             ]
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
