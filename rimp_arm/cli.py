@@ -87,7 +87,7 @@ def _log_sinks(args: argparse.Namespace) -> tuple[list, list[str]]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from rimp_arm.engine.runner import format_table, load_for_run, run_scenario
+    from rimp_arm.engine.runner import load_for_run, run_scenario
 
     def note(msg: str) -> None:
         if not args.quiet:
@@ -105,10 +105,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
         sinks, where = _log_sinks(args)
         printer = None if args.quiet else _progress_printer()
-        reached = [0.0]
 
-        def progress(frac: float) -> None:
-            reached[0] = frac
+        def progress(frac: float) -> None:  # always given: the run reports as it goes
             if printer is not None:
                 printer(frac)
 
@@ -119,17 +117,27 @@ def cmd_run(args: argparse.Namespace) -> int:
             return 1
         m = result.metrics
         if m.get("interrupted"):
-            name = signal.Signals(interrupted.signal).name if interrupted.signal else "SIGINT"
-            print(
-                f"\nrimp-arm: {name}: stopped at t = {m['sim_time_s']:.2f} s simulated",
-                file=sys.stderr,
-            )
-            if args.metrics:  # the part that ran, marked "interrupted": true
-                write_json_atomic(Path(args.metrics), m)
-                print(f"  written metrics (interrupted): {args.metrics}", file=sys.stderr)
-            for line in where:
-                print(f"  finished {line}", file=sys.stderr)
-            return 130
+            return _report_interrupted(args, m, where, interrupted.signal)
+    return _report_run(args, m, where)
+
+
+def _report_interrupted(args: argparse.Namespace, m: dict, where: list[str], sig) -> int:
+    """The part that ran: its metrics (marked "interrupted": true) and the finished logs."""
+    name = signal.Signals(sig).name if sig else "SIGINT"
+    print(f"\nrimp-arm: {name}: stopped at t = {m['sim_time_s']:.2f} s simulated", file=sys.stderr)
+    if args.metrics:
+        write_json_atomic(Path(args.metrics), m)
+        print(f"  written metrics (interrupted): {args.metrics}", file=sys.stderr)
+    for line in where:
+        print(f"  finished {line}", file=sys.stderr)
+    return 130
+
+
+def _report_run(args: argparse.Namespace, m: dict, where: list[str]) -> int:
+    """The table, the metrics file and the outputs written; 1 for a run not to be trusted
+    or a file that failed."""
+    from rimp_arm.engine.runner import format_table
+
     # the table first: a failing file must not lose the results
     if not args.quiet:
         print(format_table(m))

@@ -241,47 +241,18 @@ def map_plot(bm: BoundaryMap, out: Path) -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from rimp_arm.files import write_atomic
+
     axes = plt.subplots(
         1, len(LAWS), figsize=(4.4 * len(LAWS), 4.2), sharey=True, constrained_layout=True
     )[1]
     fig = axes[0].figure
     periods = sorted({c["period_s"] for c in bm.cells})
-    ypos = {p: i for i, p in enumerate(periods)}
     payloads = sorted({c["payload_kg"] for c in bm.cells})
-    markers = dict(zip(payloads, ("o", "s"), strict=False))
     sc = None
     for ax, (label, _) in zip(np.atleast_1d(axes), LAWS, strict=True):
-        for kg in payloads:
-            off = 0.14 * (payloads.index(kg) - (len(payloads) - 1) / 2)
-            mine = [c for c in bm.cells if c["law"] == label and c["payload_kg"] == kg]
-            ok = [c for c in mine if c["resolved"]]
-            sc = ax.scatter(
-                [c["lowest_mode_hz"] for c in ok],
-                [ypos[c["period_s"]] + off for c in ok],
-                c=[100 * c["worst_within_1lsb"] for c in ok],
-                cmap="RdYlGn",
-                vmin=50,
-                vmax=100,
-                marker=markers[kg],
-                edgecolors=["k" if c["meets"] else "none" for c in ok],
-                s=46,
-                label=f"{kg:g} kg" if kg >= 1 else "empty",
-            )
-            bad = [c for c in mine if not c["resolved"]]
-            ax.scatter(
-                [c["lowest_mode_hz"] for c in bad],
-                [ypos[c["period_s"]] + off for c in bad],
-                c="0.6",
-                marker="x",
-                s=30,
-            )
-        for p in periods:
-            ax.plot([0.5 / p] * 2, [ypos[p] - 0.4, ypos[p] + 0.4], "b-", lw=2)
-        ax.set_xscale("log")
+        sc = _law_panel(ax, [c for c in bm.cells if c["law"] == label], periods, payloads)
         ax.set_title(label)
-        ax.set_xlabel("lowest oil-column mode on the path (Hz)")
-        ax.set_yticks(range(len(periods)), [f"{1e3 * p:g} ms" for p in periods])
-        ax.grid(alpha=0.3)
     first = np.atleast_1d(axes)[0]
     first.set_ylabel("sampling period (blue bar: its f_N)")
     fig.legend(*first.get_legend_handles_labels(), loc="upper left", fontsize=7)
@@ -292,9 +263,49 @@ def map_plot(bm: BoundaryMap, out: Path) -> str:
         fontsize=9,
     )
     name = "boundary_map.png"
-    fig.savefig(out / name, dpi=110)
+    write_atomic(out / name, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     plt.close(fig)
     return name
+
+
+def _law_panel(ax, cells: Sequence[dict[str, Any]], periods: list[float], payloads: list[float]):
+    """One law's panel of the map: its resolved cells coloured (a marker per payload, a
+    black edge where the claim is met), the unresolved ones as grey crosses, each period's
+    f_N as a blue bar. Returns the coloured scatter (for the colour bar)."""
+    ypos = {p: i for i, p in enumerate(periods)}
+    markers = dict(zip(payloads, ("o", "s"), strict=False))
+    sc = None
+    for kg in payloads:
+        off = 0.14 * (payloads.index(kg) - (len(payloads) - 1) / 2)
+        mine = [c for c in cells if c["payload_kg"] == kg]
+        ok = [c for c in mine if c["resolved"]]
+        sc = ax.scatter(
+            [c["lowest_mode_hz"] for c in ok],
+            [ypos[c["period_s"]] + off for c in ok],
+            c=[100 * c["worst_within_1lsb"] for c in ok],
+            cmap="RdYlGn",
+            vmin=50,
+            vmax=100,
+            marker=markers[kg],
+            edgecolors=["k" if c["meets"] else "none" for c in ok],
+            s=46,
+            label=f"{kg:g} kg" if kg >= 1 else "empty",
+        )
+        bad = [c for c in mine if not c["resolved"]]
+        ax.scatter(
+            [c["lowest_mode_hz"] for c in bad],
+            [ypos[c["period_s"]] + off for c in bad],
+            c="0.6",
+            marker="x",
+            s=30,
+        )
+    for p in periods:
+        ax.plot([0.5 / p] * 2, [ypos[p] - 0.4, ypos[p] + 0.4], "b-", lw=2)
+    ax.set_xscale("log")
+    ax.set_xlabel("lowest oil-column mode on the path (Hz)")
+    ax.set_yticks(range(len(periods)), [f"{1e3 * p:g} ms" for p in periods])
+    ax.grid(alpha=0.3)
+    return sc
 
 
 def _who(kg: float) -> str:
