@@ -148,6 +148,19 @@ def test_resume_needs_the_same_options_and_overwrite_starts_afresh(small, tmp_pa
     assert CALLS == list(LAWS)  # replaced: run anew
 
 
+def test_an_unreadable_kept_job_runs_again(small, tmp_path):
+    """A kept file that does not load (a crash of the disk, another layout) is run again,
+    not trusted; the report is the same (the job is deterministic)."""
+    out = tmp_path / "out"
+    assert _main("--out", str(out)) == (0, "")
+    before = _report(out)
+    sorted((out / "jobs").glob("*.pkl"))[1].write_bytes(b"not a pickle")
+    CALLS.clear()
+    assert _main("--out", str(out), "--resume") == (0, "")
+    assert len(CALLS) == 1 and _report(out) == before
+    _no_half_files(out)
+
+
 def _no_work(st) -> None:
     raise AssertionError("a section ran")
 

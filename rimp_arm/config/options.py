@@ -78,7 +78,10 @@ def check_out_dir(option: str, value: str | os.PathLike) -> Path:
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise ScenarioError(f"{option} {value}: cannot write in {base}: {exc.strerror}") from None
+        raise ScenarioError(
+            f"{option} {value}: cannot write in {base} ({exc.strerror}); give a directory "
+            "where files can be written"
+        ) from None
     return path
 
 

@@ -201,9 +201,13 @@ class JobStore:
         done = self.finished.setdefault(group, {})
         for key, job in jobs.items():
             path = self.path(key, job)
-            if path.is_file():
+            try:
                 with open(path, "rb") as f:
                     done[key] = pickle.load(f)
+            except FileNotFoundError:
+                pass
+            except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError):
+                path.unlink(missing_ok=True)  # unreadable (another layout): run it again
         return dict(done)
 
     def put(self, group: str, key: Any, job: tuple, result: Any) -> Any:
