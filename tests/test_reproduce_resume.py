@@ -15,6 +15,7 @@ import io
 import json
 import os
 import pickle
+import shutil
 import signal
 import subprocess
 import sys
@@ -96,20 +97,26 @@ def _no_half_files(out: Path) -> None:
             pickle.load(f)
 
 
+def _interrupted(out: Path, at: int) -> None:
+    """A reproduce into `out` stopped by Ctrl-C in its `at`-th run."""
+    CALLS.clear()
+    STOP_AT[0] = at
+    code, err = _main("--out", str(out))
+    STOP_AT[0] = None
+    assert code == 130 and "interrupted" in err and "--resume runs the rest" in err, err
+
+
 def test_interrupted_then_resumed_gives_the_uninterrupted_report(small, tmp_path):
     """Ctrl-C in the third of four runs: exit 130, the two finished runs kept and reported
     (marked interrupted); the same --out again is refused; --resume runs only the two others
-    and writes the uninterrupted report byte for byte (and its metrics, wall clock aside).
-    Negative control: a kept job replaced by another's result changes the resumed report,
-    so the report does come from what was kept."""
-    fresh, out = tmp_path / "fresh", tmp_path / "out"
+    and writes the uninterrupted report byte for byte (and its metrics, wall clock aside),
+    then lets the kept runs go. Negative control: a kept job replaced by another's result
+    changes the resumed report, so the report does come from what was kept."""
+    fresh, out, swapped = tmp_path / "fresh", tmp_path / "out", tmp_path / "swapped"
     assert _main("--out", str(fresh)) == (0, "")
-    assert len(CALLS) == 4
+    assert len(CALLS) == 4 and not (fresh / "jobs").exists()
 
-    CALLS.clear()
-    STOP_AT[0] = 3
-    code, err = _main("--out", str(out))
-    assert code == 130 and "interrupted" in err and "--resume runs the rest" in err, err
+    _interrupted(out, 3)
     assert len(list((out / "jobs").glob("*.pkl"))) == 2
     _no_half_files(out)
     report = (out / "report.md").read_text()
@@ -118,47 +125,50 @@ def test_interrupted_then_resumed_gives_the_uninterrupted_report(small, tmp_path
     blob = json.loads((out / "metrics.json").read_text())
     assert blob["interrupted"] is True and len(blob["finished"]["section 4"]) == 2
     assert json.loads((out / "reproduce.json").read_text())["state"] == "interrupted"
+    shutil.copytree(out, swapped)
 
     code, err = _main("--out", str(out))
     assert code == 2 and "holds an earlier reproduce (interrupted)" in err, err
 
     CALLS.clear()
-    STOP_AT[0] = None
     assert _main("--out", str(out), "--resume") == (0, "")
     assert CALLS == list(LAWS[2:])  # only what had not finished
     assert _report(out) == _report(fresh)
     assert _metrics(out) == _metrics(fresh)
+    assert not (out / "jobs").exists()
     _no_half_files(out)
 
-    kept = sorted((out / "jobs").glob("*.pkl"))
+    kept = sorted((swapped / "jobs").glob("*.pkl"))
     kept[0].write_bytes(kept[1].read_bytes())  # the negative control
-    assert _main("--out", str(out), "--resume") == (0, "")
-    assert _report(out) != _report(fresh)
-
-
-def test_resume_needs_the_same_options_and_overwrite_starts_afresh(small, tmp_path):
-    out = tmp_path / "out"
-    assert _main("--out", str(out)) == (0, "")
-    code, err = _main("--out", str(out), "--resume", "--quick")
-    assert code == 2 and "holds a reproduce run with --section 4" in err, err
-    CALLS.clear()
-    assert _main("--out", str(out), "--resume") == (0, "")
-    assert CALLS == []  # everything was kept
-    assert _main("--out", str(out), "--overwrite") == (0, "")
-    assert CALLS == list(LAWS)  # replaced: run anew
+    assert _main("--out", str(swapped), "--resume") == (0, "")
+    assert _report(swapped) != _report(fresh)
 
 
 def test_an_unreadable_kept_job_runs_again(small, tmp_path):
     """A kept file that does not load (a crash of the disk, another layout) is run again,
-    not trusted; the report is the same (the job is deterministic)."""
-    out = tmp_path / "out"
-    assert _main("--out", str(out)) == (0, "")
-    before = _report(out)
+    not trusted; the report is the uninterrupted one (the jobs are deterministic)."""
+    fresh, out = tmp_path / "fresh", tmp_path / "out"
+    assert _main("--out", str(fresh)) == (0, "")
+    _interrupted(out, 4)
     sorted((out / "jobs").glob("*.pkl"))[1].write_bytes(b"not a pickle")
     CALLS.clear()
     assert _main("--out", str(out), "--resume") == (0, "")
-    assert len(CALLS) == 1 and _report(out) == before
-    _no_half_files(out)
+    assert len(CALLS) == 2 and _report(out) == _report(fresh)
+
+
+def test_resume_needs_the_same_options_and_overwrite_starts_afresh(small, tmp_path):
+    """--resume with other options is refused; of a finished reproduce it runs nothing
+    (the report stands); --overwrite runs everything anew."""
+    out = tmp_path / "out"
+    assert _main("--out", str(out)) == (0, "")
+    before = _report(out)
+    code, err = _main("--out", str(out), "--resume", "--quick")
+    assert code == 2 and "holds a reproduce run with --section 4" in err, err
+    CALLS.clear()
+    assert _main("--out", str(out), "--resume") == (0, "")
+    assert CALLS == [] and _report(out) == before
+    assert _main("--out", str(out), "--overwrite") == (0, "")
+    assert CALLS == list(LAWS) and _report(out) == before
 
 
 def _no_work(st) -> None:

@@ -716,15 +716,21 @@ def reproduce(
     the electric arm, `rimp_arm.studies.reproduce3`) or "all".
     mismatch: K(0)/K* of section 3's adaptive laws; tuned: also tune each of them under one
     budget (`reproduce3.tuned_laws`) and report default and tuned side by side.
-    Each finished run is kept in out/jobs/ as it completes (the map's in out/boundary/); on
-    KeyboardInterrupt report.md and metrics.json say what finished, marked interrupted, and
-    it is raised; resume=True runs only the rest and gives the uninterrupted report. An out
-    holding an earlier reproduce is refused unless resume or overwrite; every check comes
-    before any work (ScenarioError). progress: None a bar on a terminal, lines elsewhere.
+    Each finished run is kept in out/jobs/ as it completes (the map's in out/boundary/), until
+    the report is written; on KeyboardInterrupt report.md and metrics.json say what
+    finished, marked interrupted, and it is raised; resume=True runs only the rest and gives
+    the uninterrupted report (nothing when the earlier one finished). An out holding an
+    earlier reproduce is refused unless resume or overwrite; every check comes before any
+    work (ScenarioError). progress: None a bar on a terminal, lines elsewhere.
     Returns metrics.json's content; its "summary" holds the lines `rimp-arm reproduce`
     prints (the claims of each section run)."""
     out, opts = Path(out), Options(quick, section, mismatch, tuned)
     check_reproduce(out, opts, workers, resume, overwrite)
+    earlier = _manifest(out) if resume else None
+    if earlier is not None and earlier.get("state") == "done":  # nothing left to run
+        shutil.rmtree(out / JOBS_DIR, ignore_errors=True)
+        blob = json.loads((out / "metrics.json").read_text())
+        return {**blob, "summary": earlier.get("summary", [])}
     st = _Study(out, opts, workers, echo, progress, resume, _start(out, opts, overwrite))
     st.blob["quick"] = quick
     try:
@@ -791,8 +797,8 @@ def _manifest(out: Path) -> dict[str, Any] | None:
         return None
 
 
-def _write_manifest(out: Path, opts: Options, state: str) -> None:
-    write_json_atomic(out / MANIFEST, {"options": asdict(opts), "state": state})
+def _write_manifest(out: Path, opts: Options, state: str, **more: Any) -> None:
+    write_json_atomic(out / MANIFEST, {"options": asdict(opts), "state": state, **more})
 
 
 def _start(out: Path, opts: Options, overwrite: bool) -> JobStore:
@@ -820,7 +826,9 @@ def _write_report(st: _Study) -> None:
     ]
     _write_text(st.out / "report.md", "\n".join(lines))
     write_json_atomic(st.out / "metrics.json", st.blob)
-    _write_manifest(st.out, st.opts, "done")
+    _write_manifest(st.out, st.opts, "done", summary=st.summary)
+    # the report holds it all now: the kept runs (tens of MB) were for a resume
+    shutil.rmtree(st.out / JOBS_DIR, ignore_errors=True)
 
 
 def _label(key: Any) -> str:
