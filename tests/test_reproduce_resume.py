@@ -277,3 +277,38 @@ def test_sigint_then_resume_gives_the_uninterrupted_report(section, kept, at_lea
     pngs = sorted(f.name for f in fresh.glob("*.png"))
     assert len(pngs) == npng and pngs == sorted(f.name for f in out.glob("*.png"))
     assert all((out / n).read_bytes() == (fresh / n).read_bytes() for n in pngs)
+
+
+def test_section_3_tunings_are_kept_per_law(tmp_path, monkeypatch):
+    """`--tuned`: each law's tuning is kept as it finishes; interrupted in the third, the
+    resume tunes only the third and the rest, and gives the uninterrupted table."""
+    from rimp_arm.studies import reproduce3 as r3
+    from rimp_arm.studies.tune import TuneResult
+
+    tuned: list[str] = []
+
+    def fake_tune(out, label, quick, mismatch, workers, echo):
+        tuned.append(label)
+        if STOP_AT[0] is not None and len(tuned) == STOP_AT[0]:
+            raise KeyboardInterrupt
+        table = {s: {"default": 10.0 + len(label), "tuned": 5.0} for s in r3.TUNE_TRAIN}
+        table |= {s: {"default": 11.0, "tuned": 6.0} for s in r3.TUNE_HELDOUT}
+        return TuneResult({"gamma": 0.01 * len(label)}, 5.0, table, 8, 0.1)
+
+    monkeypatch.setattr(r3, "_tune_law", fake_tune)
+    fresh = r3.tuned_laws(tmp_path / "a", True, 0.5, 0, print)
+    store = cluster.JobStore(tmp_path / "jobs")
+    tuned.clear()
+    STOP_AT[0] = 3
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            r3.tuned_laws(tmp_path / "b", True, 0.5, 0, print, store)
+    finally:
+        STOP_AT[0] = None
+    assert len(store.finished["section 3 tuning"]) == 2
+    tuned.clear()
+    again = r3.tuned_laws(tmp_path / "b", True, 0.5, 0, print, cluster.JobStore(store.folder))
+    assert tuned == r3.ADAPTIVE[2:] and again == fresh
+    tuned.clear()
+    r3.tuned_laws(tmp_path / "b", True, 0.3, 0, print, cluster.JobStore(store.folder))
+    assert tuned == r3.ADAPTIVE  # negative control: another mismatch keeps nothing
