@@ -393,6 +393,54 @@ def test_bad_input_exits_2_naming_the_key(argv, message, capsys, tmp_path):
         sweep_mod.parse_distribution("k", "normal(1, 0)")
 
 
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--workers", "-3"], "--workers -3: must be an integer >= 1"),
+        (["--seed", "-1"], r"--seed -1: must be an integer >= 0"),
+        (["--out", "/proc/rimp-arm-test"], r"--out /proc/rimp-arm-test: cannot write in /proc"),
+        (["--out", "FILE"], r"--out .*FILE: is a file; give a directory"),
+        (["--out", "FILE/sub"], r"--out .*FILE/sub: .*FILE is a file, not a directory"),
+        (["--resume", "--overwrite"], "--resume and --overwrite: give one"),
+        (
+            ["--grid", "plant.payload_mass=10,20", "--random", "plant.payload_mass=uniform(1,2)"],
+            r"--random plant.payload_mass: also given as --grid",
+        ),
+    ],
+)
+def test_exit_2_before_any_work(argv, message, capsys, tmp_path, monkeypatch):
+    """Issue 22's cases (each once exited 1 after work, with numpy's or the OS's message,
+    or asked for --samples instead of naming the conflict): exit 2 naming the option,
+    before the sweep is planned (the plan is replaced by one that fails if reached) and
+    before --out is made."""
+    monkeypatch.setattr(sweep_mod, "plan", _no_plan)
+    (tmp_path / "FILE").write_text("a file")
+    argv = [str(tmp_path / a) if a.startswith("FILE") else a for a in argv]
+    base = ["sweep", "pressure_drop", "--set", "scenario.duration=1.0", "--quiet"]
+    assert cli.main([*base, "--out", str(tmp_path / "new"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and "Traceback" not in err, err
+    assert not (tmp_path / "new").exists()
+
+
+def _no_plan(*args, **kwargs):
+    raise AssertionError("the sweep was planned")
+
+
+def test_the_early_checks_let_good_input_through(capsys, tmp_path, monkeypatch):
+    """Negative control of the test above: good input does reach the plan, a numpy
+    integer seed and worker count included."""
+    monkeypatch.setattr(sweep_mod, "plan", _no_plan)
+    base = ["sweep", "pressure_drop", "--set", "scenario.duration=1.0", "--quiet"]
+    assert cli.main([*base, "--out", str(tmp_path), "--seed", "0", "--workers", "1"]) == 1
+    assert "the sweep was planned" in capsys.readouterr().err
+    with pytest.raises(AssertionError, match="planned"):
+        rimp_arm.sweep("pressure_drop", seed=np.int64(3), workers=np.int64(1), out=tmp_path)
+    for bad in (-1, 1.5, "3", True):
+        with pytest.raises(ScenarioError, match="--seed"):
+            sweep_mod.check_seed(bad)
+
+
 def test_value_lists_and_the_exported_function():
     """--grid values split at top-level commas (per-joint lists stay whole); importing the
     submodule does not replace the exported function."""
@@ -443,3 +491,27 @@ def test_an_earlier_sweep_is_kept_and_the_table_keeps_its_provenance(cluster, tm
     assert meta["rimp_arm_version"] == rimp_arm.__version__
     summary = (out / "summary.md").read_text()
     assert "`scenario.duration=1.0`" in summary and meta["scenario_sha256"][:16] in summary
+
+
+def test_the_map_labels_round_with_the_threshold_and_show_mpa_and_kg(tmp_path):
+    """Issue 22: a cell of 94.6% printed "95%" without the star, and the axes in Pa. A
+    cell reads 95% or more only when starred (labels rounded down), supply pressures in
+    MPa and payloads in kg; the old label (the negative control) reads 95 for 94.6%."""
+    within = {(11.2e6, 10.0): 0.946, (11.2e6, 40.0): 0.95, (14e6, 10.0): 0.57, (14e6, 40.0): 1.0}
+    joints = ("waist", "shoulder", "elbow")
+    rows = [
+        {"controller": "fixed_p", "plant.supply_pressure": p, "plant.payload_mass": kg}
+        | {f"joints.{j}.within_1lsb": (w if j == "elbow" else 1.0) for j in joints}
+        for (p, kg), w in within.items()
+    ]
+    rm = sweep_mod.robustness_map(pd.DataFrame(rows), "plant.supply_pressure", "plant.payload_mass")
+    assert rm["xlabels"] == ["11.2", "14"] and rm["ylabels"] == ["10", "40"]
+    lines = sweep_mod._map_lines(rm, tmp_path)
+    assert "| plant.payload_mass (kg) \\ plant.supply_pressure (MPa) | 11.2 | 14 |" in lines
+    assert "| 10 | 94% | 57% |" in lines and "| 40 | 95% * | 100% * |" in lines
+    assert "**fixed_p**: 2 of 4 cells robust" in lines
+    assert f"{100 * 0.946:.0f}%" == "95%"  # what it printed before
+    labels = [sweep_mod.pct_label(v) for v in (0.9499, 0.95, 0.57, 0.0)]
+    assert labels == ["94%", "95%", "57%", "0%"]
+    assert sweep_mod.axis_name("events.1.t") == "events.1.t (s)"
+    assert sweep_mod.axis_name("plant.actuator_scale") == "plant.actuator_scale"

@@ -122,20 +122,37 @@ def boundary_frequency(cells: Sequence[dict[str, Any]], law: str, period: float)
     return best
 
 
+def _axes(quick: bool) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """The map's sizings, periods (s) and payloads (kg)."""
+    from rimp_arm.model import RATED_PAYLOAD
+
+    if quick:
+        return QUICK_SCALES, QUICK_PERIODS, (RATED_PAYLOAD["rimp1000"],)
+    return SCALES, PERIODS, (EMPTY_KG, RATED_PAYLOAD["rimp1000"])
+
+
+def map_size(quick: bool = False) -> int:
+    """The map's simulations: laws x sizings x periods x payloads."""
+    scales, periods, payloads = _axes(quick)
+    return len(LAWS) * len(scales) * len(periods) * len(payloads)
+
+
 def run_map(
     quick: bool = False,
     workers: int | None = None,
     out: Path | None = None,
     note: Callable[[str], None] | None = None,
+    *,
+    resume: bool = False,
+    progress: bool | None = False,
 ) -> BoundaryMap:
     """Run the map on the sweep machinery (a Dask LocalCluster of `workers` processes, None:
-    one per core). out: the sweep's directory (results.parquet), None for none kept."""
-    from rimp_arm.model import RATED_PAYLOAD
+    one per core). out: the sweep's directory (results.parquet), None for none kept; an
+    earlier map there is replaced, or with resume finished (its chunks kept). progress:
+    the sweep's."""
     from rimp_arm.studies.sweep import sweep
 
-    scales = QUICK_SCALES if quick else SCALES
-    periods = QUICK_PERIODS if quick else PERIODS
-    payloads = (RATED_PAYLOAD["rimp1000"],) if quick else (EMPTY_KG, RATED_PAYLOAD["rimp1000"])
+    scales, periods, payloads = _axes(quick)
     duration = 8.0 if quick else 12.0
     modes = _modes(scales, payloads)
     # a run that fails (a law unstable at a soft sizing) is frozen in its batch alone
@@ -149,9 +166,10 @@ def run_map(
         },
         overrides={"scenario.model": "rimp1000", "scenario.duration": duration},
         out=out,
-        overwrite=True,  # the map's own folder of the report: a rerun replaces it
+        overwrite=not resume,  # the map's own folder of the report: a rerun replaces it
+        resume=resume,
         workers=workers,
-        progress=False,
+        progress=progress,
         note=note,
     )
     cells = [_cell(row, modes) for row in df.to_dict("records")]
@@ -223,47 +241,18 @@ def map_plot(bm: BoundaryMap, out: Path) -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from rimp_arm.files import write_atomic
+
     axes = plt.subplots(
         1, len(LAWS), figsize=(4.4 * len(LAWS), 4.2), sharey=True, constrained_layout=True
     )[1]
     fig = axes[0].figure
     periods = sorted({c["period_s"] for c in bm.cells})
-    ypos = {p: i for i, p in enumerate(periods)}
     payloads = sorted({c["payload_kg"] for c in bm.cells})
-    markers = dict(zip(payloads, ("o", "s"), strict=False))
     sc = None
     for ax, (label, _) in zip(np.atleast_1d(axes), LAWS, strict=True):
-        for kg in payloads:
-            off = 0.14 * (payloads.index(kg) - (len(payloads) - 1) / 2)
-            mine = [c for c in bm.cells if c["law"] == label and c["payload_kg"] == kg]
-            ok = [c for c in mine if c["resolved"]]
-            sc = ax.scatter(
-                [c["lowest_mode_hz"] for c in ok],
-                [ypos[c["period_s"]] + off for c in ok],
-                c=[100 * c["worst_within_1lsb"] for c in ok],
-                cmap="RdYlGn",
-                vmin=50,
-                vmax=100,
-                marker=markers[kg],
-                edgecolors=["k" if c["meets"] else "none" for c in ok],
-                s=46,
-                label=f"{kg:g} kg" if kg >= 1 else "empty",
-            )
-            bad = [c for c in mine if not c["resolved"]]
-            ax.scatter(
-                [c["lowest_mode_hz"] for c in bad],
-                [ypos[c["period_s"]] + off for c in bad],
-                c="0.6",
-                marker="x",
-                s=30,
-            )
-        for p in periods:
-            ax.plot([0.5 / p] * 2, [ypos[p] - 0.4, ypos[p] + 0.4], "b-", lw=2)
-        ax.set_xscale("log")
+        sc = _law_panel(ax, [c for c in bm.cells if c["law"] == label], periods, payloads)
         ax.set_title(label)
-        ax.set_xlabel("lowest oil-column mode on the path (Hz)")
-        ax.set_yticks(range(len(periods)), [f"{1e3 * p:g} ms" for p in periods])
-        ax.grid(alpha=0.3)
     first = np.atleast_1d(axes)[0]
     first.set_ylabel("sampling period (blue bar: its f_N)")
     fig.legend(*first.get_legend_handles_labels(), loc="upper left", fontsize=7)
@@ -274,9 +263,49 @@ def map_plot(bm: BoundaryMap, out: Path) -> str:
         fontsize=9,
     )
     name = "boundary_map.png"
-    fig.savefig(out / name, dpi=110)
+    write_atomic(out / name, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     plt.close(fig)
     return name
+
+
+def _law_panel(ax, cells: Sequence[dict[str, Any]], periods: list[float], payloads: list[float]):
+    """One law's panel of the map: its resolved cells coloured (a marker per payload, a
+    black edge where the claim is met), the unresolved ones as grey crosses, each period's
+    f_N as a blue bar. Returns the coloured scatter (for the colour bar)."""
+    ypos = {p: i for i, p in enumerate(periods)}
+    markers = dict(zip(payloads, ("o", "s"), strict=False))
+    sc = None
+    for kg in payloads:
+        off = 0.14 * (payloads.index(kg) - (len(payloads) - 1) / 2)
+        mine = [c for c in cells if c["payload_kg"] == kg]
+        ok = [c for c in mine if c["resolved"]]
+        sc = ax.scatter(
+            [c["lowest_mode_hz"] for c in ok],
+            [ypos[c["period_s"]] + off for c in ok],
+            c=[100 * c["worst_within_1lsb"] for c in ok],
+            cmap="RdYlGn",
+            vmin=50,
+            vmax=100,
+            marker=markers[kg],
+            edgecolors=["k" if c["meets"] else "none" for c in ok],
+            s=46,
+            label=f"{kg:g} kg" if kg >= 1 else "empty",
+        )
+        bad = [c for c in mine if not c["resolved"]]
+        ax.scatter(
+            [c["lowest_mode_hz"] for c in bad],
+            [ypos[c["period_s"]] + off for c in bad],
+            c="0.6",
+            marker="x",
+            s=30,
+        )
+    for p in periods:
+        ax.plot([0.5 / p] * 2, [ypos[p] - 0.4, ypos[p] + 0.4], "b-", lw=2)
+    ax.set_xscale("log")
+    ax.set_xlabel("lowest oil-column mode on the path (Hz)")
+    ax.set_yticks(range(len(periods)), [f"{1e3 * p:g} ms" for p in periods])
+    ax.grid(alpha=0.3)
+    return sc
 
 
 def _who(kg: float) -> str:
@@ -358,8 +387,9 @@ def _cell_table(bm: BoundaryMap) -> list[str]:
     periods = sorted({c["period_s"] for c in bm.cells})
     payloads = sorted({c["payload_kg"] for c in bm.cells})
     lines = [
-        "Worst joint within 1 LSB after settle (%), per law, period and payload, over the "
-        "sizings (column: actuator_scale; in brackets the lowest mode in Hz):",
+        "Worst joint within 1 LSB after settle (%, rounded down), per law, period and "
+        "payload, over the sizings (column: actuator_scale; in brackets the lowest mode in "
+        "Hz):",
         "",
         "| law | period | payload | " + " | ".join(f"{s:g}" for s in scales) + " |",
         "|" + "---|" * (3 + len(scales)),
@@ -386,8 +416,11 @@ def _cell_table(bm: BoundaryMap) -> list[str]:
 def _cell_text(c: dict[str, Any] | None) -> str:
     if c is None:
         return "-"
+    from rimp_arm.studies.sweep import pct_label
+
     mark = ("*" if c["meets"] else "") + ("" if c["resolved"] else " x")
-    return f"{100 * c['worst_within_1lsb']:.0f}{mark} ({c['lowest_mode_hz']:.0f})"
+    # rounded down: a cell reads 95 or more only when it meets the claim
+    return f"{pct_label(c['worst_within_1lsb'])[:-1]}{mark} ({c['lowest_mode_hz']:.0f})"
 
 
 def statement(bm: BoundaryMap) -> list[str]:

@@ -14,6 +14,7 @@ imports this module (to export `sweep`); it loads no more than rimp_arm.model al
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -174,6 +175,25 @@ def _as_distribution(key: str, spec: Any) -> Distribution:
     raise _error(f"random {key}: must be a string {DISTRIBUTIONS} or a tuple like it")
 
 
+def check_keys(grid: Mapping[str, Any], random: Mapping[str, Any]) -> None:
+    """A key is swept one way: on the grid or drawn, not both."""
+    for key in random:
+        if key in grid:
+            raise _error(f"--random {key}: also given as --grid; sweep a key one way")
+
+
+def check_seed(seed: Any) -> None:
+    """The draws' seed: an integer >= 0 (what numpy's PCG64 takes); numpy integers too."""
+    import operator
+
+    try:
+        ok = not isinstance(seed, bool) and operator.index(seed) >= 0
+    except TypeError:
+        ok = False
+    if not ok:
+        raise _error(f"--seed {seed!r}: must be an integer >= 0")
+
+
 def sweep_points(
     grid: Mapping[str, Sequence[Any]],
     random: Mapping[str, Distribution],
@@ -187,9 +207,8 @@ def sweep_points(
     `samples` draws of the random keys; the draws come from one numpy PCG64 stream seeded
     with `seed`, key by key in the order given, in the driver: the table does not depend
     on chunking, workers or completion order. Drawn times are rounded to `timestep` (s)."""
-    for key in random:
-        if key in grid:
-            raise _error(f"--random {key}: also given as --grid; sweep a key one way")
+    check_keys(grid, random)
+    check_seed(seed)
     if random and samples < 1:
         raise _error(f"--samples {samples}: must be an integer >= 1")
     if not random and samples != 1:
@@ -496,48 +515,68 @@ def sweep(
     versions."""
     import rimp_arm.model  # noqa: F401  (builds the plugin once here, before workers import it)
 
-    if out is not None and not resume and not overwrite:
-        _refuse_earlier(Path(out))
+    _check_run(out, scheduler, workers, resume, overwrite)
     ctrls, keys, points, sample_idx = _points(
         scenario, controllers, grid, random, samples, seed, overrides
     )
     chunks = plan(scenario, ctrls, keys, points, dict(overrides or {}), chunk_size, seed, note)
-    tmpdir = None
-    if out is None:
-        tmpdir = tempfile.TemporaryDirectory(prefix="rimp-sweep-")
-        out = tmpdir.name
-    out = Path(out)
-    parts = out / "parts"
-    parts.mkdir(parents=True, exist_ok=True)
-    wanted = {c.id for c in chunks}
-    if not resume:  # a fresh sweep: our own part files of an earlier one go
-        for f in parts.glob("chunk-*.parquet"):
-            f.unlink()
-    done = {f.stem[len("chunk-") :] for f in parts.glob("chunk-*.parquet")} & wanted
-    todo = [c for c in chunks if c.id not in done]
-    total = sum(len(c.points) for c in chunks)
-    bar = _Progress(total, total - sum(len(c.points) for c in todo), len(todo), progress)
-    failed: list[dict[str, Any]] = []
-    interrupted = False
-    try:
-        if todo:
-            run = (todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
-            interrupted = _on_cluster(scheduler, workers, run, bar)
-        prov = provenance(scenario, ctrls, grid, random, samples, seed, overrides)
+    prov = provenance(scenario, ctrls, grid, random, samples, seed, overrides)
+    with _folder(out) as (out, kept):
+        parts, todo = _todo(out, chunks, resume)
+        total = sum(len(c.points) for c in chunks)
+        bar = _Progress(total, total - sum(len(c.points) for c in todo), len(todo), progress)
+        failed: list[dict[str, Any]] = []
+        run = (todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
+        interrupted = bool(todo) and _on_cluster(scheduler, workers, run, bar)
         df = _merge(out, chunks, parts, prov)
-        if tmpdir is None:
+        if kept:
             _atomic(out / "failed.json", lambda p: Path(p).write_text(_json(failed) + "\n"))
             if not interrupted:
                 write_summary(df, out, keys, failed, scenario, seed, prov)
-        df.attrs["failed"] = failed
-        df.attrs["chunks_run"] = len(todo) - len(failed)
+        df.attrs.update(failed=failed, chunks_run=len(todo) - len(failed))
         df.attrs["chunks_skipped"] = len(chunks) - len(todo)
-        if interrupted:
-            raise KeyboardInterrupt
-        return df
-    finally:
-        if tmpdir is not None:
-            tmpdir.cleanup()
+    if interrupted:
+        raise KeyboardInterrupt
+    return df
+
+
+@contextlib.contextmanager
+def _folder(out):
+    """(the sweep's folder, whether it is kept): `out`, or with out None a temporary
+    directory removed afterwards."""
+    if out is not None:
+        yield Path(out), True
+        return
+    with tempfile.TemporaryDirectory(prefix="rimp-sweep-") as tmp:
+        yield Path(tmp), False
+
+
+def _check_run(out, scheduler: str | None, workers: int | None, resume: bool, overwrite: bool):
+    """Before any work: the worker count, --resume against --overwrite, an --out that can
+    be a writable directory and holds no earlier sweep (unless resume or overwrite)."""
+    from rimp_arm.config.options import check_out_dir
+    from rimp_arm.studies.cluster import check_workers
+
+    check_workers(scheduler, workers)
+    if resume and overwrite:
+        raise _error("--resume and --overwrite: give one (finish the earlier sweep, or replace it)")
+    if out is not None:
+        check_out_dir("--out", out)
+        if not resume and not overwrite:
+            _refuse_earlier(Path(out))
+
+
+def _todo(out: Path, chunks: list[Chunk], resume: bool) -> tuple[Path, list[Chunk]]:
+    """The part files' folder and the chunks without one (all of them unless resume: a
+    fresh sweep removes our own part files of an earlier one)."""
+    parts = out / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    wanted = {c.id for c in chunks}
+    if not resume:
+        for f in parts.glob("chunk-*.parquet"):
+            f.unlink()
+    done = {f.stem[len("chunk-") :] for f in parts.glob("chunk-*.parquet")} & wanted
+    return parts, [c for c in chunks if c.id not in done]
 
 
 def _points(scenario, controllers, grid, random, samples, seed, overrides):
@@ -687,6 +726,33 @@ def _merge(out: Path, chunks: list[Chunk], parts: Path, prov: dict | None = None
 # --------------------------------------------------------------------------- summary, plots
 
 ROBUST_WITHIN = 0.95
+#: the units the robustness map shows a swept key in: key -> (unit, factor from SI)
+UNITS = {
+    "plant.supply_pressure": ("MPa", 1e-6),
+    "plant.payload_mass": ("kg", 1.0),
+    "controller.period": ("ms", 1e3),
+    "scenario.duration": ("s", 1.0),
+}
+_EVENT_TIME = re.compile(r"^events\.\d+\.t$")
+
+
+def display_unit(key: str) -> tuple[str, float]:
+    """(unit, factor) a swept key's values are shown in: MPa for pressures, kg, ms for
+    the period, s for times; ("", 1) for a key without a unit (a scale)."""
+    if _EVENT_TIME.match(key):
+        return "s", 1.0
+    return UNITS.get(key, ("", 1.0))
+
+
+def axis_name(key: str) -> str:
+    unit = display_unit(key)[0]
+    return f"{key} ({unit})" if unit else key
+
+
+def pct_label(v: float) -> str:
+    """A fraction as a whole percentage rounded down, so that a cell reads 95% or more
+    only when it is at least ROBUST_WITHIN (94.6% reads 94%, never an unstarred 95%)."""
+    return f"{math.floor(100 * v + 1e-9):d}%"  # 1e-9: 0.57 * 100 is 56.999...
 
 
 def _numeric(df: pd.DataFrame, key: str) -> bool:
@@ -708,9 +774,10 @@ def _cells(values: np.ndarray, nbin: int = 8) -> tuple[np.ndarray, list[str]]:
 
 def robustness_map(df: pd.DataFrame, kx: str, ky: str) -> dict[str, Any]:
     """Per law, over cells of (kx, ky): the fraction of sampling instants within 1 LSB,
-    pooled over the cell's runs, of the worst joint; a cell is robust when >= 95%."""
-    ix, xl = _cells(df[kx].to_numpy(float))
-    iy, yl = _cells(df[ky].to_numpy(float))
+    pooled over the cell's runs, of the worst joint; a cell is robust when >= 95%. The
+    cells' labels are in the keys' display units (`display_unit`: MPa, kg, ms)."""
+    ix, xl = _cells(df[kx].to_numpy(float) * display_unit(kx)[1])
+    iy, yl = _cells(df[ky].to_numpy(float) * display_unit(ky)[1])
     within = np.stack([df[f"joints.{j}.within_1lsb"].to_numpy(float) for j in JOINTS], 1)
     laws = list(dict.fromkeys(df["controller"]))
     maps = {}
@@ -757,7 +824,7 @@ def _plots(df: pd.DataFrame, out: Path, keys: list[str]) -> list[str]:
             ax.axis("off")
         axes[0].legend(fontsize=7)
         name = f"metrics_vs_{_safe(key)}.png"
-        fig.savefig(out / name, dpi=90)
+        _atomic(out / name, lambda tmp, fig=fig: fig.savefig(tmp, format="png", dpi=90))
         files.append(name)
     return files
 
@@ -782,19 +849,20 @@ def _map_plot(rm: dict[str, Any], out: Path) -> str:
         for (cy, cx), v in np.ndenumerate(g):
             if np.isfinite(v):
                 mark = " *" if v >= ROBUST_WITHIN else ""
-                ax.text(cx, cy, f"{100 * v:.0f}{mark}", ha="center", va="center", fontsize=7)
+                label = pct_label(v)[:-1] + mark
+                ax.text(cx, cy, label, ha="center", va="center", fontsize=7)
                 if mark:  # the robust region: cells outlined
                     ax.add_patch(
                         Rectangle((cx - 0.5, cy - 0.5), 1, 1, fill=False, lw=2, ec="black")
                     )
         ax.set_xticks(range(len(rm["xlabels"])), rm["xlabels"], rotation=45, fontsize=7)
         ax.set_yticks(range(len(rm["ylabels"])), rm["ylabels"], fontsize=7)
-        ax.set_xlabel(rm["x"])
-        ax.set_ylabel(rm["y"])
+        ax.set_xlabel(axis_name(rm["x"]))
+        ax.set_ylabel(axis_name(rm["y"]))
         ax.set_title(f"{law}: * = >= 95% within 1 LSB", fontsize=9)
     fig.colorbar(im, ax=list(axes), label="within 1 LSB, worst joint")
     name = f"robustness_{_safe(rm['x'])}__{_safe(rm['y'])}.png"
-    fig.savefig(out / name, dpi=90)
+    _atomic(out / name, lambda tmp: fig.savefig(tmp, format="png", dpi=90))
     return name
 
 
@@ -820,7 +888,7 @@ def _map_lines(rm: dict[str, Any], out: Path) -> list[str]:
         f"## Robustness map: {rm['x']} x {rm['y']}",
         "",
         "Per cell, the pooled fraction of sampling instants within 1 LSB of the worst "
-        "joint; robust (*) where >= 95%.",
+        "joint, in whole percent rounded down; robust (*) where >= 95%.",
         "",
         f"![robustness map]({name})",
         "",
@@ -830,12 +898,12 @@ def _map_lines(rm: dict[str, Any], out: Path) -> list[str]:
         lines += [
             f"**{law}**: {ok} of {int(np.isfinite(g).sum())} cells robust",
             "",
-            f"| {rm['y']} \\ {rm['x']} | " + " | ".join(rm["xlabels"]) + " |",
+            f"| {axis_name(rm['y'])} \\ {axis_name(rm['x'])} | " + " | ".join(rm["xlabels"]) + " |",
             "|---" * (len(rm["xlabels"]) + 1) + "|",
         ]
         for cy, label in reversed(list(enumerate(rm["ylabels"]))):
             cells = [
-                "" if not np.isfinite(v) else f"{100 * v:.0f}%" + (" *" if v >= 0.95 else "")
+                "" if not np.isfinite(v) else pct_label(v) + (" *" if v >= ROBUST_WITHIN else "")
                 for v in g[cy]
             ]
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
@@ -940,6 +1008,8 @@ def cmd_sweep(args) -> int:
     from rimp_arm.config.options import Interrupted, parse_sets
 
     random = parse_random(args.random)
+    grid = parse_grid(args.grid)
+    check_keys(grid, random)  # before asking for --samples: the conflict is the error
     if random and args.samples is None:
         raise _error("--random: give --samples N (the draws per grid point)")
     seen: set[str] = set()
@@ -954,7 +1024,7 @@ def cmd_sweep(args) -> int:
             df = sweep(
                 args.scenario,
                 controllers=args.controller or None,
-                grid=parse_grid(args.grid),
+                grid=grid,
                 random=random,
                 samples=args.samples if args.samples is not None else 1,
                 seed=args.seed,
