@@ -29,9 +29,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	cd tests && ../$(BIN)/python -m pytest -q
 
-# the edit-test loop: every test but those marked slow (the full suite is `make test`, CI)
+# the edit-test loop: every test but those marked slow, on two worker processes
+# (pytest-xdist; the full suite is `make test`, CI, in one process)
 test-fast: $(STAMP)
-	cd tests && ../$(BIN)/python -m pytest -q -m "not slow"
+	cd tests && ../$(BIN)/python -m pytest -q -m "not slow" -n 2
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

@@ -454,12 +454,19 @@ def test_value_lists_and_the_exported_function():
     assert callable(rimp_arm.sweep) and rimp_arm.sweep is sweep_mod.sweep
 
 
-def test_tmp_out_leaves_nothing(cluster):
-    """No --out: the table comes back, no files stay (one point: the file's own values)."""
-    before = set(Path(tempfile.gettempdir()).glob("rimp-sweep-*"))
+def test_tmp_out_leaves_nothing(cluster, tmp_path, monkeypatch):
+    """No --out: the table comes back, no files stay (one point: the file's own values).
+    The temporary folders go to a directory of this test's own (tests run in parallel)."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    made = []
+    mkdtemp = tempfile.mkdtemp
+    monkeypatch.setattr(
+        tempfile, "mkdtemp", lambda *a, **k: made.append(mkdtemp(*a, **k)) or made[-1]
+    )
     df = rimp_arm.sweep("pressure_drop", overrides=SHORT, scheduler=cluster, progress=False)
     assert len(df) == 1 and df["controller"].iloc[0] == "sampled_proportional"
-    assert set(Path(tempfile.gettempdir()).glob("rimp-sweep-*")) == before
+    assert any(Path(m).name.startswith("rimp-sweep-") for m in made)  # one was made ...
+    assert list(tmp_path.glob("rimp-sweep-*")) == []  # ... and is gone
 
 
 def test_an_earlier_sweep_is_kept_and_the_table_keeps_its_provenance(cluster, tmp_path):
