@@ -105,3 +105,21 @@ def test_a_run_that_loses_tracking_reports_its_own_time_and_tool_path():
     # control: the shipped gain tracks the whole run
     ok = rimp_arm.run("electric_waist_swing", controller="analog_pd").metrics
     assert not ok["lost_tracking"] and ok["sim_time_s"] == 8.0
+
+
+def test_a_model_reference_law_reports_its_own_figure_of_merit():
+    """rms_model_error_lsb is y - psi of the law's model (7), checked against the run's own
+    arrays, with a line in the table saying which figure it is; a law without a reference
+    model has none (the control)."""
+    import rimp_arm
+    from rimp_arm.engine.results import format_table
+
+    r = rimp_arm.run("electric_waist_swing", scenario__duration=2.0)
+    xi = (r.internals["y"][0] - r.psi[0]) / r.metrics["lsb_rad"]
+    for j, name in enumerate(["waist", "shoulder", "elbow"]):
+        got = r.metrics["joints"][name]["rms_model_error_lsb"]
+        assert got == np.sqrt((xi[:, j] ** 2).mean())
+    assert "own figure of merit is y - psi" in format_table(r.metrics)
+    plain = rimp_arm.run("painting_line", scenario__duration=1.0)
+    assert "rms_model_error_lsb" not in plain.metrics["joints"]["waist"]
+    assert "y - psi" not in format_table(plain.metrics)

@@ -318,12 +318,23 @@ class Metrics:
                 aft = np.broadcast_to(after, own.shape[:2])[own[:, :, j]]
             s = JointSamples(
                 e, aft, m["lsb_rad"], self.cont_sq[sel, j].sum(), self.effort_sq[sel, j].sum(),
-                self.saturated[sel, j].sum(), nrow,
+                self.saturated[sel, j].sum(), nrow, xi=self._model_error(sel, j, own, whole),
             )  # fmt: skip
-            m["joints"][name] = {key: float(d.fn(s)) for key, d in JOINT_METRICS.items()}
+            m["joints"][name] = {
+                key: float(d.fn(s)) for key, d in JOINT_METRICS.items() if d.applies(s)
+            }
         self._problems(m, sel, err, own, scn)
         m["events"] = self._event_windows(sel, err, t, vk, scn)
         return m
+
+    def _model_error(self, sel, j: int, own: np.ndarray, whole: bool) -> np.ndarray | None:
+        """xi = y - psi (LSB) of a model-reference law (its state y, the output of model
+        (7)) at joint j's own samples; None for a law without one."""
+        y = self.internals.get("y")
+        if y is None:
+            return None
+        xi = (y[sel, : self.k, j] - self.psi[sel, : self.k, j]) / self.lsb[sel]
+        return xi if whole else xi[own[:, :, j]][None]
 
     def _problems(self, m: dict, sel: np.ndarray, err: np.ndarray, own: np.ndarray, scn) -> None:
         """lost_tracking and the problems of the simulations sel: tracking lost at a
@@ -399,6 +410,8 @@ class JointSamples:
     effort_sq: float  # sum over the 1 kHz steps of the command squared
     saturated: float  # how many 1 kHz steps had |command| >= 1
     nrow: int  # the 1 kHz steps summed
+    #: (rows, n) y - psi (LSB) of a model-reference law (y: model (7)'s output), else None
+    xi: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -409,6 +422,8 @@ class JointMetric:
     name: str
     doc: str
     fn: Callable[[JointSamples], float]
+    #: whether the run has it (e.g. only a model-reference law has a model error)
+    applies: Callable[[JointSamples], bool] = lambda s: True
 
 
 #: the per-joint metrics, in the order of the metrics file; a new one is one declaration
@@ -416,11 +431,12 @@ class JointMetric:
 JOINT_METRICS: dict[str, JointMetric] = {}
 
 
-def joint_metric(name: str, doc: str):
-    """Declare a per-joint metric: decorate fn(JointSamples) -> float."""
+def joint_metric(name: str, doc: str, applies: Callable[[JointSamples], bool] | None = None):
+    """Declare a per-joint metric: decorate fn(JointSamples) -> float; `applies` says for
+    which runs (default all)."""
 
     def register(fn: Callable[[JointSamples], float]) -> Callable[[JointSamples], float]:
-        JOINT_METRICS[name] = JointMetric(name, doc, fn)
+        JOINT_METRICS[name] = JointMetric(name, doc, fn, applies or (lambda s: True))
         return fn
 
     return register
@@ -474,6 +490,16 @@ def _saturation(s: JointSamples) -> float:
     return s.saturated / s.nrow
 
 
+@joint_metric(
+    "rms_model_error_lsb",
+    "RMS of y - psi at the sampling instants (LSB): a model-reference law's own figure of "
+    "merit (section 3), y the output of its model (7); only for those laws",
+    applies=lambda s: s.xi is not None,
+)
+def _rms_model(s: JointSamples) -> float:
+    return np.sqrt((s.xi**2).mean()) if s.xi.size else _NAN
+
+
 def _window_stats(err: np.ndarray) -> dict[str, Any]:
     """err: (nsim, n, njoint) in LSB -> per-joint figures."""
     if err.shape[1] == 0:
@@ -488,14 +514,17 @@ def _window_stats(err: np.ndarray) -> dict[str, Any]:
 
 
 def format_table(m: Mapping[str, Any]) -> str:
-    """The metrics as a plain-text table."""
+    """The metrics as a plain-text table (e = r - psi; for a model-reference law also its
+    own figure of merit y - psi, with a line saying so)."""
+    model_error = any("rms_model_error_lsb" in j for j in m["joints"].values())
     lines = [
         (f"{m['pooled']}\n" if "pooled" in m else "")
         + f"scenario {m['scenario']}  controller {m['controller']}  "
         f"dt {m['period_s'] * 1e3:g} ms  encoder {m['encoder_bits']} bit "
         f"(1 LSB = {m['lsb_rad'] * 1e3:.3f} mrad)",
         f"{'joint':9s} {'within 1 LSB':>12s} {'after settle':>12s} {'max |e| LSB':>11s} "
-        f"{'RMS LSB':>8s} {'RMS mrad':>8s} {'RMS cont.':>9s}",
+        f"{'RMS LSB':>8s} {'RMS mrad':>8s} {'RMS cont.':>9s}"
+        + (f" {'RMS y-psi':>9s}" if model_error else ""),
     ]
 
     def pct(x: float) -> str:
@@ -507,6 +536,12 @@ def format_table(m: Mapping[str, Any]) -> str:
             f"{pct(j['within_1lsb_after_settle'])} "
             f"{j['max_abs_error_lsb']:11.2f} {j['rms_error_lsb']:8.2f} "
             f"{j['rms_error_rad'] * 1e3:8.3f} {j['rms_error_continuous_lsb']:9.2f}"
+            + (f" {j['rms_model_error_lsb']:9.2f}" if model_error else "")
+        )
+    if model_error:
+        lines.append(
+            "e = r - psi; the law's own figure of merit is y - psi (RMS y-psi), y the output "
+            "of its reference model (7): r - psi adds the model's lag"
         )
     for ev in m["events"]:
         own = {k: v for k, v in ev.items() if k not in ("t", "type", "before", "after")}
