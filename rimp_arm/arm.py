@@ -42,7 +42,10 @@ def positive(name: str, value: float | None) -> float | None:
         return None
     value = float(value)
     if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
+        hint = ""
+        if name.startswith("payload_mass"):
+            hint = " (no payload: 0.001, the 1 g an empty gripper is modelled with)"
+        raise ValueError(f"{name} must be a positive number{hint}, got {value!r}")
     return value
 
 

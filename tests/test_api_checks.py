@@ -54,3 +54,18 @@ def test_environment_preview_is_an_integer_at_least_zero(preview):
     with pytest.raises(ValueError, match="allowed: an integer >= 0"):
         Environment(SWING, preview=preview)
     assert Environment(SWING, preview=2).preview == 2
+
+
+def test_no_payload_and_a_window_longer_than_the_run_are_answered():
+    """payload_mass = 0 says how to run without a payload (and that value runs); a
+    [metrics].window longer than the run is refused, the default one is not (the control)."""
+    import rimp_arm
+
+    with pytest.raises(ScenarioError, match=r"no payload: 0.001, the 1 g an empty gripper"):
+        rimp_arm.run("painting_line", plant__payload_mass=0)
+    with pytest.raises(ValueError, match=r"no payload: 0.001"):
+        rimp_arm.load_model(payload_mass=0)
+    assert rimp_arm.run("painting_line", plant__payload_mass=0.001, scenario__duration=0.5)
+    with pytest.raises(ScenarioError, match=r"\[metrics\].window: must be at most .* \(0.5 s\)"):
+        rimp_arm.run("painting_line", metrics__window=100, scenario__duration=0.5)
+    rimp_arm.run("painting_line", scenario__duration=0.5)  # the default 2 s window: run

@@ -278,3 +278,26 @@ def test_a_load_beyond_the_valve_names_the_live_supply():
         for e in (low, compiled)
     ]
     assert need[0] == pytest.approx(need[1], rel=0.05)  # the same load needs the same supply
+
+
+def test_the_refusal_names_the_largest_payload_the_pose_holds():
+    """The largest payload the message gives is held (at 99 % of it) and the next one is
+    not (at 101 %): the message's figure, checked by holding it."""
+    import re
+
+    from rimp_arm.engine.runner import load_for_run, setup
+
+    def hold(kg: float) -> str | None:
+        over = {"plant.payload_mass": kg, "plant.supply_pressure": 1e6}
+        try:
+            setup([load_for_run("pressure_drop", over, None)])
+        except Exception as exc:  # ScenarioError naming the valve
+            return str(exc)
+        return None
+
+    msg = hold(110.0)
+    assert msg is not None and "MPa supply the valve gives at most" in msg
+    largest = float(re.search(r"holds a payload of at most ([\d.]+) kg", msg).group(1))
+    assert 50.0 < largest < 110.0
+    assert hold(0.99 * largest) is None
+    assert hold(1.01 * largest) is not None

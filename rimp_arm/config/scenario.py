@@ -140,7 +140,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "plant": {
         # the keys of every arm; a plant adds its own (Plant.keys: the hydraulic arms' supply
         # pressure and actuator sizing), and checks the model's own ranges (Plant.check)
-        "payload_mass": Key(_num(0.0), "a mass in kg > 0", None),
+        "payload_mass": Key(
+            _num(0.0),
+            "a mass in kg > 0 (no payload: 0.001, the 1 g an empty gripper is modelled "
+            "with; MuJoCo needs a mass)",
+            None,
+        ),
         "encoder_bits": Key(_int(4, 24), "an integer in 4..24 (bits per revolution)", 12),
         "payload_attached": Key(lambda v: isinstance(v, bool), "true or false", True),
         "payload_start": Key(
@@ -412,6 +417,7 @@ def validate(
     SCHEMA["scenario"]["model"] = _model_key()  # the plants registered by now
     data = _tables(raw, where)
     _check_payload_start(data["plant"], where)
+    _check_window(data, raw, where)
     _check_reference(data, raw, where)
     if timestep is None:
         timestep = physics_timestep(data["scenario"]["model"])
@@ -473,6 +479,16 @@ def _table(
                 raise _err(where, f"[{section}].{key}", spec.allowed, got=False)
             out[key] = spec.default
     return out
+
+
+def _check_window(data: dict[str, Any], raw: dict[str, Any], where: str) -> None:
+    """A window given longer than the run would silently be cut to the run's end."""
+    window, duration = data["metrics"]["window"], data["scenario"]["duration"]
+    if "window" in raw.get("metrics", {}) and window > duration:
+        raise ScenarioError(
+            f"{where}: [metrics].window: must be at most [scenario].duration ({duration:g} s), "
+            f"got {window!r}"
+        )
 
 
 def _check_payload_start(plant: Mapping[str, Any], where: str) -> None:

@@ -177,6 +177,15 @@ def valve_rest_state(p: ValveParams, force: float, supply: float | None = None) 
     return _valve_rest_state(p, float(force), None if supply is None else float(supply)).copy()
 
 
+class BeyondCapacity(ValueError):
+    """A valve cannot hold its load at rest: `most` is the largest force (N, or N m) it
+    gives at full current at the supply asked."""
+
+    def __init__(self, message: str, most: float) -> None:
+        super().__init__(message)
+        self.most = most
+
+
 @functools.lru_cache(maxsize=4096)
 def _beyond_capacity(p: ValveParams, force: float, most: float, supply: float) -> str:
     """Why a pose cannot be held: the force asked, the most the valve gives at full current
@@ -249,12 +258,16 @@ def _valve_rest_state(p: ValveParams, force: float, supply: float | None) -> np.
     elif f0 < 0.0:  # more force needed: open P->A past the overlap
         hi = 1.0
         if excess(hi) < 0.0:
-            raise ValueError(_beyond_capacity(p, force, excess(hi) + force, ps))
+            raise BeyondCapacity(
+                _beyond_capacity(p, force, excess(hi) + force, ps), excess(hi) + force
+            )
         x = brentq(excess, p.overlap, hi, xtol=1e-12)
     else:
         lo = -1.0
         if excess(lo) > 0.0:
-            raise ValueError(_beyond_capacity(p, force, excess(lo) + force, ps))
+            raise BeyondCapacity(
+                _beyond_capacity(p, force, excess(lo) + force, ps), excess(lo) + force
+            )
         x = brentq(excess, lo, -p.overlap, xtol=1e-12)
     pa, pb = pressures(x)
     return np.array([x, pa, pb])
@@ -271,8 +284,31 @@ def hold_pressures(
     act = np.zeros(model.na)
     for i, p in enumerate(valve_params(model)):
         adr = model.actuator_actadr[i]
-        act[adr : adr + 3] = valve_rest_state(p, forces[i], None if supply is None else supply[i])
+        try:
+            act[adr : adr + 3] = valve_rest_state(
+                p, forces[i], None if supply is None else supply[i]
+            )
+        except BeyondCapacity as exc:
+            largest = _largest_payload(model, data, i, forces[i], exc.most)
+            raise ValueError(f"{exc}{largest}") from None
     return act
+
+
+def _largest_payload(model, data, i: int, force: float, most: float) -> str:
+    """'; ... holds a payload of at most X kg' for actuator i: its force is linear in the
+    welded payload's mass (the weld's load, `static_actuator_forces`)."""
+    pid = model.body("payload").id
+    mass = float(model.body_mass[pid])
+    model.body_mass[pid] = 0.0
+    try:
+        empty = static_actuator_forces(model, data)[i]
+    finally:
+        model.body_mass[pid] = mass
+    per_kg = (force - empty) / mass
+    if abs(per_kg) < 1e-12 or (most - empty) / per_kg < 0:
+        return "; the arm's own weight is beyond it in this pose: a lighter payload does not help"
+    largest = (most - empty) / per_kg
+    return f"; in this pose and at this supply it holds a payload of at most {largest:.3g} kg"
 
 
 def holding_current(model: mujoco.MjModel, act: np.ndarray) -> np.ndarray:
