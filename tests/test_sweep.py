@@ -522,3 +522,31 @@ def test_the_map_labels_round_with_the_threshold_and_show_mpa_and_kg(tmp_path):
     assert labels == ["94%", "95%", "57%", "0%"]
     assert sweep_mod.axis_name("events.1.t") == "events.1.t (s)"
     assert sweep_mod.axis_name("plant.actuator_scale") == "plant.actuator_scale"
+
+
+SCRIPT = """import rimp_arm
+{guard}df = rimp_arm.sweep("pressure_drop", grid={{"plant.payload_mass": [10, 20]}},
+{indent}    overrides={{"scenario.duration": 0.5, "events.0.t": 0.25}}, progress=False)
+{indent}print("rows", len(df))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("guarded", [False, True])
+def test_sweep_from_a_plain_script(tmp_path, guarded):
+    """rimp_arm.sweep() at a script's top level, without the __main__ guard, runs on threads
+    with a line saying why (worker processes would run the script again: it failed with
+    "Nanny failed to start"); under the guard it uses processes and says nothing."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "s.py"
+    guard, indent = ('if __name__ == "__main__":\n    ', "    ") if guarded else ("", "")
+    script.write_text(SCRIPT.format(guard=guard, indent=indent))
+    p = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "rows 2" in p.stdout
+    said = "worker processes would run the script again" in p.stderr
+    assert said is not guarded

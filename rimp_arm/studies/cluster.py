@@ -62,6 +62,43 @@ def check_workers(scheduler: str | None, workers: int | None, allowed_min: int =
         raise _error(f"--workers {workers}: must be an integer >= {allowed_min}")
 
 
+def unguarded_script() -> str | None:
+    """The running script's path if this call comes from its top-level code outside an
+    `if __name__ == "__main__":` block (spawned worker processes import the main module
+    again, which would run that code once more in each); else None (a guarded call, an
+    interactive session, `python -c`, a command-line entry point)."""
+    import ast
+    import inspect
+
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if main is None or not path or not os.path.isfile(path):
+        return None
+    line = None
+    for info in inspect.stack(0):  # the outermost frame of the main module: its module code
+        if info.frame.f_globals is main.__dict__ and info.function == "<module>":
+            line = info.lineno
+    if line is None:
+        return None
+    try:
+        tree = ast.parse(open(path, encoding="utf-8").read())
+    except (OSError, SyntaxError, UnicodeDecodeError):
+        return None
+
+    def is_guard(node: ast.AST) -> bool:
+        t = getattr(node, "test", None)
+        return (
+            isinstance(node, ast.If)
+            and isinstance(t, ast.Compare)
+            and isinstance(t.left, ast.Name)
+            and t.left.id == "__name__"
+            and any(isinstance(c, ast.Constant) and c.value == "__main__" for c in t.comparators)
+        )
+
+    guarded = any(is_guard(n) and n.lineno <= line <= n.end_lineno for n in tree.body)
+    return None if guarded else path
+
+
 def connect(scheduler: str | None, workers: int | None):
     """(client, cluster or None): an existing scheduler, or a LocalCluster of processes,
     one single-threaded worker per core, on the loopback interface."""
@@ -91,15 +128,28 @@ def connect(scheduler: str | None, workers: int | None):
     # read the environment when they import distributed) are not for people
     logging.getLogger("distributed").setLevel(logging.WARNING)
     os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")
-    with IgnoreSigint():
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,  # no dashboard; its HTTP server on a free loopback port:
-            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+    unguarded = unguarded_script()
+    if unguarded:
+        print(
+            f"rimp_arm: {unguarded} starts a local Dask cluster at its top level, outside "
+            '`if __name__ == "__main__":`; worker processes would run the script again, so '
+            "this cluster's workers are threads of this process (put the call under the "
+            "guard to have processes)",
+            file=sys.stderr,
         )
+    # no dashboard; the scheduler's HTTP server on a free loopback port (processes), none
+    # for threads (their scheduler talks in-process)
+    where = (
+        {"processes": False, "scheduler_kwargs": {"dashboard": False}}
+        if unguarded
+        else {
+            "processes": True,
+            "host": "127.0.0.1",
+            "scheduler_kwargs": {"dashboard_address": "127.0.0.1:0"},
+        }
+    )
+    with IgnoreSigint():
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, dashboard_address=None, **where)
     return Client(cluster), cluster
 
 
