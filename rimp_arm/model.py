@@ -27,6 +27,7 @@ from rimp_arm.arm import (  # noqa: F401  (re-exported)
     set_payload_mass,
     static_actuator_forces,
 )
+from rimp_arm.errors import ScenarioError
 from rimp_arm.plants import PLANT_ALIASES, PLANTS, get_plant
 from rimp_arm.plants.electric.model import (  # noqa: F401  (re-exported)
     ELECTRIC_PAYLOAD_HALF_SIZE_M,
@@ -97,8 +98,17 @@ def load_model(variant: str = DEFAULT_VARIANT, **kwargs) -> mujoco.MjModel:
     Returns:
       The model; keyframe `home` holds the arm at rest at HOME_QPOS with the payload
       welded on (with the valves' rest pressures on the hydraulic arm).
+
+    Raises:
+      ScenarioError (a ValueError) naming the argument and what is allowed, as the other
+      entry points (`rimp_arm.run`, `rimp_arm.sweep`, `rimp_arm.env.Environment`) do.
     """
-    return get_plant(canonical_variant(variant)).build(**kwargs)
+    try:
+        return get_plant(canonical_variant(variant)).build(**kwargs)
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError) as exc:  # a bad keyword's own message, as the one type
+        raise ScenarioError(f"load_model({variant!r}): {exc}") from None
 
 
 @functools.cache

@@ -58,7 +58,8 @@ def test_environment_preview_is_an_integer_at_least_zero(preview):
 
 def test_no_payload_and_a_window_longer_than_the_run_are_answered():
     """payload_mass = 0 says how to run without a payload (and that value runs); a
-    [metrics].window longer than the run is refused, the default one is not (the control)."""
+    [metrics].window longer than the run is reported as the run's length, the window the
+    figures had (a shorter one as given: the control)."""
     import rimp_arm
 
     with pytest.raises(ScenarioError, match=r"no payload: 0.001, the 1 g an empty gripper"):
@@ -66,6 +67,6 @@ def test_no_payload_and_a_window_longer_than_the_run_are_answered():
     with pytest.raises(ValueError, match=r"no payload: 0.001"):
         rimp_arm.load_model(payload_mass=0)
     assert rimp_arm.run("painting_line", plant__payload_mass=0.001, scenario__duration=0.5)
-    with pytest.raises(ScenarioError, match=r"\[metrics\].window: must be at most .* \(0.5 s\)"):
-        rimp_arm.run("painting_line", metrics__window=100, scenario__duration=0.5)
-    rimp_arm.run("painting_line", scenario__duration=0.5)  # the default 2 s window: run
+    long = rimp_arm.run("painting_line", metrics__window=100, scenario__duration=0.5)
+    assert long.metrics["window_s"] == 0.5  # the window the figures had, not the one given
+    assert rimp_arm.run("painting_line", metrics__window=0.2).metrics["window_s"] == 0.2

@@ -482,13 +482,10 @@ def _table(
 
 
 def _check_window(data: dict[str, Any], raw: dict[str, Any], where: str) -> None:
-    """A window given longer than the run would silently be cut to the run's end."""
-    window, duration = data["metrics"]["window"], data["scenario"]["duration"]
-    if "window" in raw.get("metrics", {}) and window > duration:
-        raise ScenarioError(
-            f"{where}: [metrics].window: must be at most [scenario].duration ({duration:g} s), "
-            f"got {window!r}"
-        )
+    """A window longer than the run covers the run: it is the run's length, and the
+    metrics' window_s says so (it read the value given, which no window had)."""
+    duration = data["scenario"]["duration"]
+    data["metrics"]["window"] = min(data["metrics"]["window"], duration)
 
 
 def _check_payload_start(plant: Mapping[str, Any], where: str) -> None:
