@@ -154,11 +154,16 @@ def drive_for(model: mujoco.MjModel) -> Drive:
 
 
 def set_arm_pose(
-    model: mujoco.MjModel, data: mujoco.MjData, arm_qpos, drive: Drive | None = None
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    arm_qpos,
+    drive: Drive | None = None,
+    hold: bool = True,
 ) -> None:
     """Put the arm at arm_qpos (rad, `arm_joints` order) at rest, the payload on the flange
-    if welded, and set the actuator states and controls that hold it there (the drive's
-    `rest_act` and `holding_ctrl`). Runs mj_forward."""
+    if welded, and (hold) set the actuator states and controls that hold it there (the
+    drive's `rest_act` and `holding_ctrl` at the compiled drive parameters; a caller with
+    other parameters sets them itself). Runs mj_forward."""
     drive = drive_for(model) if drive is None else drive
     arm_qpos = np.asarray(arm_qpos, dtype=float)
     for name, q in zip(arm_joints(model), arm_qpos, strict=True):
@@ -170,8 +175,9 @@ def set_arm_pose(
         f = flange_body(model)
         pos = data.xpos[f] + data.xmat[f].reshape(3, 3) @ payload_offset(model)
         data.joint("payload_free").qpos = np.concatenate([pos, data.xquat[f]])
-    data.act[:] = drive.rest_act(model, data, {})
-    data.ctrl[:] = drive.holding_ctrl(model, data)
+    if hold:
+        data.act[:] = drive.rest_act(model, data, {})
+        data.ctrl[:] = drive.holding_ctrl(model, data)
     mujoco.mj_forward(model, data)
 
 

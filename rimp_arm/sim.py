@@ -388,7 +388,7 @@ class Simulator:
                 if payload_at is not None:
                     d.eq_active[self.weld] = 0
                     d.joint("payload_free").qpos = (*payload_at, 1.0, 0.0, 0.0, 0.0)
-                set_arm_pose(model, d, arm_qpos, self.drive)
+                set_arm_pose(model, d, arm_qpos, self.drive, hold=False)  # held just below
                 d.act[:] = self.drive.rest_act(model, d, values)
                 cache[key] = (d.qpos.copy(), d.act.copy(), self.drive.holding_ctrl(model, d))
             qpos[i], act[i], ctrl[i] = cache[key]
@@ -461,7 +461,7 @@ class Simulator:
                     d.eq_active[self.weld] = 0
                     d.joint("payload_free").qpos = (*payload_at, 1.0, 0.0, 0.0, 0.0)
                 try:
-                    set_arm_pose(m, d, arm_qpos, self.drive)
+                    set_arm_pose(m, d, arm_qpos, self.drive, hold=False)
                     d.act[:] = self.drive.rest_act(m, d, drive_values)
                 except ValueError as exc:
                     raise HoldError(int(i), exc) from None
