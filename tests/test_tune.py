@@ -125,3 +125,29 @@ def test_the_first_trial_is_the_default(tmp_path):
                  batch=1, overrides=SHORT, echo=lambda s: None)  # fmt: skip
     assert res.best == {"c": 1000.0}
     assert res.table[SWING]["tuned"] == res.table[SWING]["default"] == res.best_value
+
+
+@pytest.mark.slow
+def test_a_study_on_a_hand_started_cluster_equals_one_run_here(tmp_path):
+    """--scheduler: the trials' batches run on an existing Dask cluster's workers, with the
+    same study as in this process (each job deterministic); --workers with it is refused."""
+    from dask.distributed import LocalCluster
+
+    space = T.parse_space("sampled_proportional", [])
+    over = {"scenario.duration": 3.0, "events.0.t": 1.5}
+    args = ("sampled_proportional", ["pressure_drop"], [], "within_1lsb", space)
+    here = T.tune(*args, tmp_path / "here", trials=4, batch=2, overrides=over, echo=lambda s: 0)
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+        dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+    ) as c:  # fmt: skip
+        there = T.tune(
+            *args, tmp_path / "there", trials=4, batch=2, overrides=over, echo=lambda s: 0,
+            scheduler=c.scheduler_address,
+        )  # fmt: skip
+        ran = set(c.scheduler.task_prefixes)  # the jobs did run on the cluster
+        p = _cli("sampled_proportional", "--train", "pressure_drop", "--scheduler",
+                 c.scheduler_address, "--workers", "2", "--out", str(tmp_path / "x"))  # fmt: skip
+    assert any("evaluate" in k for k in ran), ran
+    assert (there.best, there.table) == (here.best, here.table)
+    assert p.returncode == 2 and "with --scheduler the cluster's own" in p.stderr

@@ -274,10 +274,12 @@ def run_jobs(
     store: JobStore | None = None,
     group: str = "jobs",
     progress: bool | None = False,
+    scheduler: str | None = None,
 ) -> dict[Any, Any]:
     """key -> fn(*args) for jobs {key: (fn, *args)}, in the order of `jobs`: on a
     LocalCluster (one single-threaded worker per core, or `workers`), or in this process
-    with workers = 0. Each job must be deterministic, so that the results do not depend on
+    with workers = 0, or on the cluster of `scheduler` (tcp://HOST:PORT; workers then None).
+    Each job must be deterministic, so that the results do not depend on
     where it ran. With a `store`, the jobs it holds are not run again and each finished one
     is written to it at once (a KeyboardInterrupt keeps them). progress: `Progress`'s on."""
     done = {} if store is None else store.load(group, jobs)
@@ -289,23 +291,25 @@ def run_jobs(
         bar.update()
 
     try:
-        if workers == 0:
+        if workers == 0 and not scheduler:
             for key, (fn, *args) in todo.items():
                 finish(key, fn(*args))
         elif todo:
-            _on_dask(todo, workers, finish)
+            _on_dask(todo, None if scheduler else workers, finish, scheduler)
     finally:
         bar.close()
     return {key: done[key] for key in jobs}
 
 
-def _on_dask(todo: Mapping[Any, tuple], workers: int | None, finish: Callable) -> None:
-    """The jobs on a LocalCluster, each handed to finish(key, result) as it completes; on
-    KeyboardInterrupt the pending ones are cancelled, the workers stopped, then it is
-    raised."""
+def _on_dask(
+    todo: Mapping[Any, tuple], workers: int | None, finish: Callable, scheduler: str | None = None
+) -> None:
+    """The jobs on a LocalCluster (or the cluster of `scheduler`), each handed to
+    finish(key, result) as it completes; on KeyboardInterrupt the pending ones are
+    cancelled, a local cluster's workers stopped, then it is raised."""
     from dask.distributed import as_completed
 
-    client, cluster = connect(None, workers)
+    client, cluster = connect(scheduler, workers)
     interrupted = False
     try:
         futures = {}

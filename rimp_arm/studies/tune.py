@@ -179,6 +179,7 @@ def tune(
     overrides: Mapping[str, Any] | None = None,
     workers: int = 0,
     echo: Callable[[str], None] = print,
+    scheduler: str | None = None,
 ) -> TuneResult:
     """Tune law's `space` for `objective` (mean over the training scenarios) with `trials`
     trials, `batch` at a time; then score defaults and the best on train and held-out."""
@@ -207,7 +208,7 @@ def tune(
             {s.key: t.suggest_float(s.key, s.lo, s.hi, log=s.log) for s in space} for t in asked
         ]
         jobs = {scn: (evaluate, scn, law, overrides, params, objective) for scn in train}
-        values = run_jobs(jobs, workers)
+        values = run_jobs(jobs, workers, scheduler=scheduler)
         for i, t in enumerate(asked):
             study.tell(t, float(np.mean([values[scn][i] for scn in train])))
         done += len(asked)
@@ -218,7 +219,7 @@ def tune(
         for scn in [*train, *heldout]
         for which, p in (("default", {}), ("tuned", best))
     }
-    scored = run_jobs(jobs, workers)
+    scored = run_jobs(jobs, workers, scheduler=scheduler)
     table = {
         scn: {w: scored[scn, w][0] for w in ("default", "tuned")} for scn in [*train, *heldout]
     }
@@ -287,6 +288,12 @@ def _check(args) -> list[Space]:
         raise _error("--trials, --batch: allowed: integers >= 1")
     if args.workers < 0:
         raise _error(f"--workers {args.workers}: allowed: 0 (here) or a number of processes")
+    if args.scheduler:
+        from rimp_arm.studies.cluster import check_workers
+
+        check_workers(args.scheduler, args.workers or None)
+        if not args.scheduler.startswith(("tcp://", "tls://")):
+            raise _error(f"--scheduler {args.scheduler}: allowed: an address tcp://HOST:PORT")
     space = parse_space(args.law, args.param)
     overrides = parse_sets(args.set)
     for scn in [*args.train, *args.heldout]:
@@ -325,6 +332,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         args.overrides,
         args.workers,
         echo,
+        args.scheduler,
     )
     write_outputs(out, args.law, res, {**vars(args), "space": space})
     print((out / "summary.md").read_text())
@@ -367,6 +375,12 @@ def add_parsers(sub) -> None:
         type=int,
         default=0,
         help="Dask LocalCluster processes for the training scenarios (0: here)",
+    )
+    t.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a Dask scheduler, tcp://HOST:PORT, whose workers run the trials' batches",
     )
     t.add_argument("--out", default="out/tune", help="folder for study.db, tuned.toml, summary.md")
     t.add_argument("--resume", action="store_true", help="add trials to an earlier study")
