@@ -4,28 +4,40 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+
+#: signals held back while a file is written: a Ctrl-C then takes effect right after the
+#: rename, not between creating the temporary file and the handler that removes it
+_HELD = {signal.SIGINT, signal.SIGTERM}
 
 
 def write_atomic(path: str | Path, write: Callable[[str], None], suffix: str = ".tmp") -> Path:
     """write(tmp) into a temporary file beside `path`, then rename it to `path`. The file
     gets the mode open() would give it (mkstemp makes it 0600; an output is for others to
-    read too). The temporary file is removed if writing fails or is interrupted."""
+    read too). The temporary file is removed if writing fails; SIGINT and SIGTERM wait
+    until the file is in place (a run interrupted then stops right after)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    held = hasattr(signal, "pthread_sigmask")
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD) if held else None
     try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        os.close(fd)
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+        try:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.fchmod(fd, 0o666 & ~umask)
+            os.close(fd)
+            write(tmp)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    finally:
+        if held:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
     return path
 
 
