@@ -46,11 +46,9 @@ def check_outputs(pairs: list[tuple[str, str | None]]) -> None:
         if path.is_dir():
             raise ScenarioError(f"{option} {value}: is a directory; give a file path")
         parent = path.resolve().parent
-        try:  # a probe file: os.access says yes to root even where nothing can be written
+        try:
             parent.mkdir(parents=True, exist_ok=True)
-            fd, probe = tempfile.mkstemp(dir=parent, prefix=".rimp-arm-probe.")
-            os.close(fd)
-            os.unlink(probe)
+            _probe(parent)
         except OSError as exc:
             raise ScenarioError(
                 f"{option} {value}: cannot write in {parent}: {exc.strerror}"
@@ -59,6 +57,14 @@ def check_outputs(pairs: list[tuple[str, str | None]]) -> None:
         if key in seen:
             raise ScenarioError(f"{option} {value}: the same file as {seen[key]}; give another")
         seen[key] = f"{option} {value}"
+
+
+def _probe(directory: Path) -> None:
+    """Write and remove a probe file in directory (OSError if that fails): os.access says
+    yes to root even where nothing can be written."""
+    fd, probe = tempfile.mkstemp(dir=directory, prefix=".rimp-arm-probe.")
+    os.close(fd)
+    os.unlink(probe)
 
 
 def check_out_dir(option: str, value: str | os.PathLike) -> Path:
@@ -73,10 +79,8 @@ def check_out_dir(option: str, value: str | os.PathLike) -> Path:
         base = base.parent
     if not base.is_dir():
         raise ScenarioError(f"{option} {value}: {base} is a file, not a directory")
-    try:  # a probe file: os.access says yes to root even where nothing can be written
-        fd, probe = tempfile.mkstemp(dir=base, prefix=".rimp-arm-probe.")
-        os.close(fd)
-        os.unlink(probe)
+    try:
+        _probe(base)
     except OSError as exc:
         raise ScenarioError(
             f"{option} {value}: cannot write in {base} ({exc.strerror}); give a directory "
