@@ -10,9 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rimp_arm.config.options import Interrupted, add_set, check_outputs, command, parse_sets
+from rimp_arm.config.options import add_set, check_outputs, command, parse_sets
 from rimp_arm.config.scenario import ScenarioError, bundled
 from rimp_arm.files import write_json_atomic
+from rimp_arm.signals import Interrupted
 
 EXIT_USAGE = 2
 

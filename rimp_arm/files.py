@@ -2,37 +2,13 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import signal
 import tempfile
-import threading
 from collections.abc import Callable
 from pathlib import Path
 
-#: signals held back while a file is written: a Ctrl-C then takes effect right after the
-#: rename, not between creating the temporary file and the handler that removes it
-_HELD = (signal.SIGINT, signal.SIGTERM)
-
-
-@contextlib.contextmanager
-def _held_signals():
-    """SIGINT and SIGTERM recorded while the block runs, then delivered to their own
-    handlers. Python runs signal handlers on the main thread only, so only there (a
-    thread's write is not interrupted by them anyway)."""
-    if threading.current_thread() is not threading.main_thread() or not _HELD:
-        yield
-        return
-    pending: list[int] = []
-    old = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in _HELD}
-    try:
-        yield
-    finally:
-        for s, handler in old.items():
-            signal.signal(s, handler)
-        for s in pending:
-            signal.raise_signal(s)
+from rimp_arm.signals import held_signals
 
 
 def write_atomic(path: str | Path, write: Callable[[str], None], suffix: str = ".tmp") -> Path:
@@ -42,7 +18,7 @@ def write_atomic(path: str | Path, write: Callable[[str], None], suffix: str = "
     until the file is in place (a run interrupted then stops right after)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with _held_signals():
+    with held_signals():
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
         try:
             umask = os.umask(0)

@@ -10,12 +10,12 @@ import sys
 CASE = """
 import os, signal, sys
 from pathlib import Path
-from rimp_arm import files
+from rimp_arm import files, signals
 # Python's own Ctrl-C handler: a parent that ignores SIGINT (an earlier test's cluster, or
 # `nohup`) hands the ignoring on to its children
 signal.signal(signal.SIGINT, signal.default_int_handler)
 if sys.argv[2] == "unheld":
-    files._HELD = ()
+    signals._HELD = ()
 path = Path(sys.argv[1]) / "out.json"
 
 def write(tmp):

@@ -47,7 +47,7 @@ def test_detector_sees_imports():
 ROOT = Path(__file__).resolve().parent.parent  # the source tree: what the layers are of
 #: lowest first; a module may import its own layer and those below, never one above
 LAYERS: list[tuple[str, set[str]]] = [
-    ("base", {"errors", "files", "identify", "_version", "_plugin", "controllers"}),
+    ("base", {"errors", "signals", "files", "identify", "_version", "_plugin", "controllers"}),
     ("arm", {"arm", "reference", "dynamics"}),  # what every arm model has, any drive
     ("simulator", {"sim"}),
     ("plants", {"plants"}),  # each arm's composition, drives, events and statics

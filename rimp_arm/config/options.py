@@ -1,12 +1,11 @@
 """What the commands share (`run`, `sweep`, `reproduce`, `identify`): --set values, output
-paths checked before any work, and SIGINT/SIGTERM turned into one KeyboardInterrupt. Below
+paths checked before any work, --help with defaults (SIGINT/SIGTERM: `rimp_arm.signals`). Below
 the commands that use it, so that none imports another (or the CLI) for these."""
 
 from __future__ import annotations
 
 import argparse
 import os
-import signal
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -87,33 +86,6 @@ def check_out_dir(option: str, value: str | os.PathLike) -> Path:
             "where files can be written"
         ) from None
     return path
-
-
-class Interrupted:
-    """SIGINT and SIGTERM raise KeyboardInterrupt once; repeats are ignored while the files
-    are finished (a second Ctrl-C must not cut the MCAP summary short)."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-        self._old: dict[int, object] = {}
-
-    def __enter__(self) -> Interrupted:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread: leave signals alone
-                pass
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        if self.signal is not None:
-            return
-        self.signal = signum
-        raise KeyboardInterrupt
-
-    def __exit__(self, *exc) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):

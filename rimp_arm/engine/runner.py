@@ -46,6 +46,7 @@ from rimp_arm.engine.results import (  # noqa: F401
 )
 from rimp_arm.engine.sinks import Sink, SinkBase, close_sinks  # noqa: F401
 from rimp_arm.plants import get_plant
+from rimp_arm.signals import interrupt_behind
 from rimp_arm.sim import Simulator, steps_per_period
 
 
@@ -412,14 +413,11 @@ def _run_episode(
             ep.advance(profile, ctrl.state(), r)
             if progress is not None:
                 progress(min(ep.k * ep.n, ep.total) / ep.total)
-    except KeyboardInterrupt:
-        if keep_partial:
+    except BaseException as exc:
+        if keep_partial and interrupt_behind(exc):  # a Ctrl-C, even one a C solver reworded
             ep.interrupted_result = ep.interrupted()
             return ep
-        ep.abort()
-        raise
-    except BaseException:  # files are finished, then it goes on
-        ep.abort()
+        ep.abort()  # files are finished, then it goes on
         raise
     return ep
 

@@ -24,6 +24,7 @@ from rimp_arm.files import write_atomic, write_json_atomic
 from rimp_arm.identify import PathIdentification, identify_path
 from rimp_arm.model import HYDRAULIC_SCENES, JOINTS, physics_timestep
 from rimp_arm.plants import get_plant
+from rimp_arm.signals import interrupt_behind
 from rimp_arm.studies.cluster import JobStore, check_workers, run_jobs
 from rimp_arm.studies.reproduce3 import MISMATCH, claim_lines
 
@@ -738,9 +739,11 @@ def reproduce(
             if section in (name, "all"):
                 run(st)
                 st.finished.append(name)
-    except KeyboardInterrupt:
+    except BaseException as exc:
+        if not interrupt_behind(exc):
+            raise
         _write_interrupted(st)
-        raise
+        raise KeyboardInterrupt from exc
     _write_report(st)
     return {**st.blob, "summary": st.summary}
 
@@ -933,7 +936,7 @@ def _events_of(s4: Section4) -> dict[str, list]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from rimp_arm.config.options import Interrupted
+    from rimp_arm.signals import Interrupted
 
     out = Path(args.out)
     echo = (lambda *a: None) if args.quiet else (lambda s: print(s, file=sys.stderr))

@@ -1005,7 +1005,8 @@ def add_parsers(sub) -> None:
 
 
 def cmd_sweep(args) -> int:
-    from rimp_arm.config.options import Interrupted, parse_sets
+    from rimp_arm.config.options import parse_sets
+    from rimp_arm.signals import Interrupted
 
     random = parse_random(args.random)
     grid = parse_grid(args.grid)

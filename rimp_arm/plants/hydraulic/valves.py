@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from rimp_arm.arm import MODELS_DIR, Drive, register_drive, static_actuator_forces
+from rimp_arm.signals import held_signals
 
 #: the servo-valve plugin's config keys, read by servo_valve.c too (one source)
 PLUGIN_KEYS_DEF = MODELS_DIR / "plugins" / "servo_valve" / "config_keys.def"
@@ -173,8 +174,11 @@ def _land_opening(p: ValveParams, z: float) -> float:
 
 def valve_rest_state(p: ValveParams, force: float, supply: float | None = None) -> np.ndarray:
     """(spool, p_A, p_B) at rest with p_A A_A - p_B A_B = force (N) (`_valve_rest_state`),
-    computed once per process for the same arguments (repeated runs reset alike)."""
-    return _valve_rest_state(p, float(force), None if supply is None else float(supply)).copy()
+    computed once per process for the same arguments (repeated runs reset alike). A Ctrl-C
+    waits for the solve: landing inside scipy's MINPACK callback it would come out as
+    MINPACK's own error, not as an interrupt."""
+    with held_signals():
+        return _valve_rest_state(p, float(force), None if supply is None else float(supply)).copy()
 
 
 class BeyondCapacity(ValueError):
@@ -201,6 +205,7 @@ def _beyond_capacity(p: ValveParams, force: float, most: float, supply: float) -
     )
 
 
+@functools.lru_cache(maxsize=4096)
 def _valve_rest_state(p: ValveParams, force: float, supply: float | None) -> np.ndarray:
     """(spool, p_A, p_B) at which `p`'s valve passes no net flow into either chamber with the
     actuator at rest and p_A A_A - p_B A_B = force (N): the state a real valve holds a load
