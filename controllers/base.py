@@ -43,6 +43,10 @@ class Param:
     #: (lo, hi, log): the range `rimp-arm tune` searches by default (one value for every
     #: joint), log = sampled on a log scale; None = not tuned unless asked for
     tune: tuple[float, float, bool] | None = None
+    #: (lo, hi, log): for a per-joint gain, the range of a factor on its per-joint default
+    #: (the plant's measured value where the law follows it) that `rimp-arm tune` searches:
+    #: 1 is the default, and the joints keep their ratios
+    tune_scale: tuple[float, float, bool] | None = None
 
 
 class Controller:

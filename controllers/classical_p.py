@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Controller, Param, hold
+from .sampled_proportional import GAIN_SCALE
 
 
 class ClassicalP(Controller):
@@ -17,7 +18,10 @@ class ClassicalP(Controller):
         "k": Param(
             [14.3, 17.4, 15.8],
             "proportional gain K (unit valve current per rad); default: deadbeat for the "
-            "nominal velocity gains, K = 1/(G dt)",
+            "plant's nominal velocity gains at the default 50 ms period, K = 1/(G dt)",
+            # K = K_p / dt with K_p = 1/G the plant's measured figure, as fixed_p's gain
+            nominal=("kp", 1.0 / Controller.default_period),
+            tune_scale=GAIN_SCALE,
         ),
     }
 

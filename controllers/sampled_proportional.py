@@ -24,6 +24,9 @@ from .base import Controller, Param, hold, sgn
 # is the selected plant's own figure (Param.nominal "kp": 1/mean of its +-0.3 step gains at
 # `home` with the default payload, `Plant.nominal`; model README "Measured behaviour")
 NOMINAL_KP = [0.72, 0.87, 0.79]
+#: the factor on K_p that tuning searches (`Param.tune_scale`): a quarter to four times
+#: the nominal 1/g, the same for every gain of section 4
+GAIN_SCALE = (0.25, 4.0, True)
 
 
 class FixedP(Controller):
@@ -37,6 +40,7 @@ class FixedP(Controller):
             NOMINAL_KP,
             "gain K_p of (24) (unit current per rad/s); default the plant's nominal 1/g",
             nominal=("kp", 1.0),
+            tune_scale=GAIN_SCALE,
         )
     }
 
@@ -62,6 +66,7 @@ class SampledProportional(FixedP):
             "initial gain K_p(t0) of (24) (unit current per rad/s); default the plant's "
             "nominal 1/g",
             nominal=("kp", 1.0),
+            tune_scale=GAIN_SCALE,
         ),
         "gamma": Param(
             0.05, "adaptation step gamma of (23) (dimensionless, > 0)", tune=(0.005, 0.5, True)

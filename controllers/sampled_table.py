@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Controller, Param, hold, sgn
-from .sampled_proportional import NOMINAL_KP
+from .sampled_proportional import GAIN_SCALE, NOMINAL_KP
 
 
 class SampledTable(Controller):
@@ -38,6 +38,7 @@ class SampledTable(Controller):
             "nominal gain K_p0 initialising the table (current per rad/s); default the "
             "plant's nominal 1/g",
             nominal=("kp", 1.0),
+            tune_scale=GAIN_SCALE,
         ),
         "alpha": Param(
             0.1, "update step alpha of (26) (dimensionless, > 0)", tune=(0.01, 1.0, True)

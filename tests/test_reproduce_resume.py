@@ -182,7 +182,7 @@ def _no_work(st) -> None:
         (["--out", "FILE"], "is a file; give a directory"),
         (["--out", "FILE/sub"], "is a file, not a directory"),
         (["--out", "/proc/rimp-arm-test"], "cannot write in /proc"),
-        (["--tuned"], "--tuned: tunes section 3's laws"),
+        (["--tuned", "--section", "map"], "--tuned: tunes the laws of sections 3 and 4"),
         (["--resume", "--overwrite"], "--resume and --overwrite: give one"),
         (["--out", "EARLIER"], "holds an earlier reproduce (finished); give --resume"),
     ],

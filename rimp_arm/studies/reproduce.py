@@ -618,7 +618,11 @@ TITLES = {
     "map": "# rimp-arm: where the sampled laws hold",
 }
 #: section -> its groups of jobs (`cluster.run_jobs`), as the interrupted report names them
-GROUPS = {"4": ("section 4",), "3": ("section 3", "section 3 tuning"), "map": ()}
+GROUPS = {
+    "4": ("section 4", "section 4 tuning", "section 4 tuned runs"),  # tuned4.GROUP_*
+    "3": ("section 3", "section 3 tuning"),
+    "map": (),
+}
 #: what `reproduce` keeps in --out besides the report: each finished job, and the options
 #: of the run (--resume needs the same)
 JOBS_DIR, MANIFEST = "jobs", "reproduce.json"
@@ -665,6 +669,17 @@ def _section4(st: _Study) -> None:
     st.blob.update(claims=s4.claims, identify=s4.ident, table_convergence=s4.slow)
     st.blob["results"] = s4.metrics
     st.summary += [*_intro_lines(s4, st.opts.quick), *_claims_lines(s4)]
+    if st.opts.tuned:
+        from rimp_arm.studies.tuned4 import run_tuned, tuned_lines
+
+        st.echo("  section 4 --tuned: every law tuned under one budget")
+        tuned = run_tuned(st.out, st.opts.quick, st.workers, st.echo, st.store, st.progress)
+        default = {"metrics": s4.metrics, "claims": s4.claims}
+        lines = tuned_lines(tuned, default, st.opts.quick)
+        st.lines[st.lines.index("## Plots") : st.lines.index("## Plots")] = lines
+        st.blob["tuned"] = tuned
+        head = lines.index("| claim | default gains | tuned gains |")
+        st.summary += lines[head - 1 : lines.index("", head)]
 
 
 def _section3(st: _Study) -> None:
@@ -715,8 +730,9 @@ def reproduce(
     section: "4" (the hydraulic arm's sampled-data laws), "map" (where they hold,
     `rimp_arm.studies.boundary`, on the sweep's cluster), "3" (the model-reference laws on
     the electric arm, `rimp_arm.studies.reproduce3`) or "all".
-    mismatch: K(0)/K* of section 3's adaptive laws; tuned: also tune each of them under one
-    budget (`reproduce3.tuned_laws`) and report default and tuned side by side.
+    mismatch: K(0)/K* of section 3's adaptive laws; tuned: also tune every law of sections 3
+    and 4 under one budget (`reproduce3.tuned_laws`, `tuned4.run_tuned`) and report default
+    and tuned side by side.
     Each finished run is kept in out/jobs/ as it completes (the map's in out/boundary/), until
     the report is written; on KeyboardInterrupt report.md and metrics.json say what
     finished, marked interrupted, and it is raised; resume=True runs only the rest and gives
@@ -755,7 +771,7 @@ def check_reproduce(
     out: Path, opts: Options, workers: int | None, resume: bool, overwrite: bool
 ) -> None:
     """Refuse before any work (ScenarioError naming the option and what is allowed): an
-    unknown section, a mismatch outside (0, 10], --tuned without section 3, a worker count
+    unknown section, a mismatch outside (0, 10], --tuned without section 3 or 4, a worker count
     below 0, --resume with --overwrite, an --out that cannot be a writable directory, and
     an --out with an earlier reproduce unless --resume (with the same options) or
     --overwrite."""
@@ -767,8 +783,10 @@ def check_reproduce(
         m = float("nan")
     if not 0.0 < m <= 10.0:  # NaN fails too
         raise ScenarioError(f"--mismatch {opts.mismatch!r}: allowed: a number in (0, 10]")
-    if opts.tuned and opts.section not in ("3", "all"):
-        raise ScenarioError("--tuned: tunes section 3's laws; give it with --section 3 or all")
+    if opts.tuned and opts.section not in ("3", "4", "all"):
+        raise ScenarioError(
+            "--tuned: tunes the laws of sections 3 and 4; give it with --section 3, 4 or all"
+        )
     check_workers(None, workers, allowed_min=0)
     if resume and overwrite:
         raise ScenarioError(
@@ -1067,8 +1085,8 @@ def _add_reproduce(sub) -> None:
     r.add_argument(
         "--tuned",
         action="store_true",
-        help="section 3: also tune every adaptive law under one budget (Optuna) and report "
-        "default and tuned side by side",
+        help="sections 3 and 4: also tune every law under one budget (Optuna) and report "
+        "default and tuned side by side (section 4: the claims judged again)",
     )
     r.add_argument(
         "--resume",

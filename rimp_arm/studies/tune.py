@@ -54,12 +54,19 @@ SAMPLERS = ("tpe", "cmaes")
 
 @dataclass(frozen=True)
 class Space:
-    """One tuned parameter: the same value for every joint, in [lo, hi], log-scaled or not."""
+    """One tuned parameter in [lo, hi], log-scaled or not: the same value for every joint,
+    or with `scale` a factor on the law's per-joint default (the plant's measured value
+    where the law follows it, `Param.nominal`), so the joints keep their ratios."""
 
     key: str
     lo: float
     hi: float
     log: bool
+    scale: bool = False
+
+    def describe(self) -> str:
+        what = f"{self.key} x its default" if self.scale else self.key
+        return f"{what} in [{self.lo:g}, {self.hi:g}]{' (log)' if self.log else ''}"
 
 
 def _error(msg: str) -> ScenarioError:
@@ -69,7 +76,8 @@ def _error(msg: str) -> ScenarioError:
 def declared_space(law: str) -> list[Space]:
     """The ranges the law declares (`Param.tune`)."""
     cls = REGISTRY[law]
-    return [Space(k, *p.tune) for k, p in cls.params.items() if p.tune is not None]
+    space = [Space(k, *p.tune_scale, scale=True) for k, p in cls.params.items() if p.tune_scale]
+    return space + [Space(k, *p.tune) for k, p in cls.params.items() if p.tune is not None]
 
 
 def parse_space(law: str, items: Sequence[str]) -> list[Space]:
@@ -106,7 +114,29 @@ def default_point(law: str, space: Sequence[Space]) -> dict[str, float]:
     """The law's default in the space: one value for every joint (the median of a
     per-joint default), clipped to the range."""
     cls = REGISTRY[law]
-    return {s.key: float(np.clip(np.median(cls.params[s.key].default), s.lo, s.hi)) for s in space}
+    return {
+        s.key: 1.0 if s.scale else float(np.clip(np.median(cls.params[s.key].default), s.lo, s.hi))
+        for s in space
+    }
+
+
+def defaults(scenario: str, law: str, overrides: Mapping[str, Any]) -> dict[str, list[float]]:
+    """The law's per-joint float parameters as a run of scenario resolves them (the plant's
+    measured values for those that follow it): what a `scale` Space multiplies."""
+    from rimp_arm.engine.bank import make_controller
+
+    ctrl = make_controller(load_for_run(scenario, dict(overrides), law), 1.0)
+    return {k: [float(x) for x in v] for k, v in ctrl.values.items() if isinstance(v, np.ndarray)}
+
+
+def absolute(
+    point: Mapping[str, float], space: Sequence[Space], base: Mapping[str, Sequence[float]]
+) -> dict[str, Any]:
+    """A point of the search space as the law's parameters: a scaled one per joint."""
+    scaled = {s.key for s in space if s.scale}
+    return {
+        k: [v * float(x) for x in base[k]] if k in scaled else float(v) for k, v in point.items()
+    }
 
 
 def score(r: RunResult, objective: str) -> float:
@@ -116,7 +146,7 @@ def score(r: RunResult, objective: str) -> float:
     if m["diverged"] or m["lost_tracking"]:
         return PENALTY[direction]
     if objective == "within_1lsb":
-        v = min(j["within_1lsb"] for j in m["joints"].values())
+        v = min(j["within_1lsb_after_settle"] for j in m["joints"].values())
     elif objective == "tool_mm":
         v = m["tool_path_rms_mm"]
     else:
@@ -136,11 +166,16 @@ def evaluate(
     overrides: Mapping[str, Any],
     trials: Sequence[Mapping[str, float]],
     objective: str,
+    space: Sequence[Space] = (),
 ) -> list[float]:
-    """The objective of each parameter set in trials on scenario, as one Batch."""
+    """The objective of each parameter set in trials (points of `space`) on scenario, as
+    one Batch."""
     if not trials:
         return []
     keys = sorted(trials[0])
+    if any(s.scale for s in space):
+        base = defaults(scenario, law, overrides)
+        trials = [absolute(t, space, base) for t in trials]
     per_sim = {f"controller.{k}": [t[k] for t in trials] for k in keys}
     if not keys:  # the defaults alone
         return [score(run_scenario(load_for_run(scenario, dict(overrides), law)), objective)]
@@ -207,15 +242,18 @@ def tune(
         params = [
             {s.key: t.suggest_float(s.key, s.lo, s.hi, log=s.log) for s in space} for t in asked
         ]
-        jobs = {scn: (evaluate, scn, law, overrides, params, objective) for scn in train}
+        jobs = {scn: (evaluate, scn, law, overrides, params, objective, space) for scn in train}
         values = run_jobs(jobs, workers, scheduler=scheduler)
         for i, t in enumerate(asked):
             study.tell(t, float(np.mean([values[scn][i] for scn in train])))
         done += len(asked)
-        echo(f"  {done}/{trials} trials, best {study.best_value:.4g} ({_fmt(study.best_params)})")
+        echo(
+            f"  {done}/{trials} trials, best {study.best_value:.4g} "
+            f"({_fmt(study.best_params, space)})"
+        )
     best = dict(study.best_params)
     jobs = {
-        (scn, which): (evaluate, scn, law, overrides, [p], objective)
+        (scn, which): (evaluate, scn, law, overrides, [p], objective, space)
         for scn in [*train, *heldout]
         for which, p in (("default", {}), ("tuned", best))
     }
@@ -226,20 +264,25 @@ def tune(
     return TuneResult(best, study.best_value, table, len(study.trials), time.perf_counter() - t0)
 
 
-def _fmt(p: Mapping[str, float]) -> str:
-    return ", ".join(f"{k} = {v:.4g}" for k, v in p.items())
+def _fmt(p: Mapping[str, float], space: Sequence[Space] = ()) -> str:
+    scaled = {s.key for s in space if s.scale}
+    return ", ".join(f"{k} = {v:.4g}{' x default' if k in scaled else ''}" for k, v in p.items())
 
 
 def write_outputs(out: Path, law: str, res: TuneResult, args: Mapping[str, Any]) -> None:
     """tuned.toml ([controller] with the tuned values) and summary.md."""
-    period = load_for_run(args["train"][0], {}, law)["controller"]["period"]
+    overrides, space = args.get("overrides") or {}, args["space"]
+    period = load_for_run(args["train"][0], dict(overrides), law)["controller"]["period"]
+    scaled = [s.key for s in space if s.scale]
+    values = absolute(res.best, space, defaults(args["train"][0], law, overrides))
     toml = [
         f"# rimp-arm tune {law}: objective {args['objective']}, {res.ntrials} trials "
         f"({args['sampler']}, seed {args['seed']}), train {', '.join(args['train'])}",
+        *(f"# {k} = {res.best[k]:.4g} x its default on {args['train'][0]}'s plant" for k in scaled),
         "[controller]",
         f'name = "{law}"',
         f"period = {period!r}",
-        *(f"{k} = {v!r}" for k, v in res.best.items()),
+        *(f"{k} = {v!r}" for k, v in values.items()),
         "",
     ]
     _write_text(out / "tuned.toml", "\n".join(toml))
@@ -255,11 +298,9 @@ def write_outputs(out: Path, law: str, res: TuneResult, args: Mapping[str, Any])
         f"Objective `{args['objective']}` ({direction}): {what}. Budget {res.ntrials} trials "
         f"of {args['batch']} per batch, sampler {args['sampler']}, seed {args['seed']}; "
         f"search space: "
-        + "; ".join(
-            f"{s.key} in [{s.lo:g}, {s.hi:g}]{' (log)' if s.log else ''}" for s in args["space"]
-        )
+        + "; ".join(s.describe() for s in space)
         + f". Best (mean over the training scenarios): {res.best_value:.4g} at "
-        f"{_fmt(res.best)}. Study: `optuna-dashboard sqlite:///{out / 'study.db'}`.",
+        f"{_fmt(res.best, space)}. Study: `optuna-dashboard sqlite:///{out / 'study.db'}`.",
         "",
         "| scenario | role | default | tuned |",
         "|---|---|---|---|",
