@@ -190,7 +190,7 @@ def _no_work(st) -> None:
 def test_bad_input_exits_2_before_any_work(argv, message, monkeypatch, tmp_path):
     """Each refused with exit 2 and a message naming the option, before any section runs
     and before --out is made."""
-    monkeypatch.setattr(rep, "SECTIONS", {"4": _no_work})
+    monkeypatch.setattr(rep, "SECTIONS", {"4": _no_work, "map": _no_work})
     (tmp_path / "FILE").write_text("not a folder")
     (tmp_path / "EARLIER").mkdir()
     (tmp_path / "EARLIER" / "report.md").write_text("an earlier report")

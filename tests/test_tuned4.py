@@ -10,7 +10,7 @@ import pytest
 
 from rimp_arm.engine.runner import load_for_run, run_scenario
 from rimp_arm.studies import cluster, tuned4
-from rimp_arm.studies import reproduce as rep
+from rimp_arm.studies import section4 as rep
 from rimp_arm.studies import tune as T
 
 SHORT = {"scenario.duration": 7.5}  # past the last event (7 s)

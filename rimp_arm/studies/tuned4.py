@@ -26,7 +26,7 @@ GROUP_TUNING, GROUP_RUNS = "section 4 tuning", "section 4 tuned runs"
 
 def tuned_laws() -> list[tuple[str, str]]:
     """(label, controller) of the laws tuned: each law of section 4 in the paper's form."""
-    from rimp_arm.studies.reproduce import LAWS
+    from rimp_arm.studies.section4 import LAWS
 
     return [(label, ctrl) for label, ctrl, params in LAWS if not params]
 
@@ -64,7 +64,7 @@ def _tuned_metrics(
     """The metrics of one run of ctrl at a tuned point (factors on this scenario's plant
     values where the space scales), with `extra` parameters (the literal sign)."""
     from rimp_arm.studies import tune as T
-    from rimp_arm.studies.reproduce import _run
+    from rimp_arm.studies.section4 import _run
 
     space = T.declared_space(ctrl)
     params = T.absolute(point, space, T.defaults(scenario, ctrl, _overrides(quick)))
@@ -82,7 +82,7 @@ def run_tuned(
     """Tune each law, run all of section 4's laws in every condition with the tuned gains
     and judge the claims on them: {best, trials, metrics, claims}. Each tuning and each run
     goes into `store` when given; one kept there is not done again."""
-    from rimp_arm.studies.reproduce import CONDITIONS, LAWS, evaluate_claims
+    from rimp_arm.studies.section4 import CONDITIONS, LAWS, evaluate_claims
 
     laws = tuned_laws()
     what = {label: (_tune_law, ctrl, quick) for label, ctrl in laws}  # its identity
@@ -129,8 +129,8 @@ def tuned_lines(tuned: Mapping[str, Any], default: Mapping[str, Any], quick: boo
     """The report's side-by-side part: the budget, default -> tuned per law and condition,
     and each claim's verdict with the default and the tuned gains."""
     from rimp_arm.studies import tune as T
-    from rimp_arm.studies.reproduce import CONDITIONS, _w
     from rimp_arm.studies.reproduce3 import TUNE_BUDGET, TUNE_BUDGET_QUICK, claim_lines
+    from rimp_arm.studies.section4 import CONDITIONS, _w
 
     budget = TUNE_BUDGET_QUICK if quick else TUNE_BUDGET
     laws = tuned_laws()
