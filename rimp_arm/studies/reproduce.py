@@ -554,7 +554,8 @@ def _section4(st: _Study) -> None:
         st.lines[st.lines.index("## Plots") : st.lines.index("## Plots")] = lines
         st.blob["tuned"] = tuned
         head = lines.index("| claim | default gains | tuned gains |")
-        st.summary += lines[head - 1 : lines.index("", head)]
+        st.summary += ["Verdicts with the gains tuned under one budget (`--tuned`):", ""]
+        st.summary += [*lines[head : lines.index("", head)], ""]
 
 
 def _section3(st: _Study) -> None:
