@@ -283,8 +283,10 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"rimp-arm: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("rimp-arm: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        cause = exc.__cause__  # an error after the signal (`signals.Interrupted`): say it
+        then = f" (then: {type(cause).__name__}: {cause})" if cause is not None else ""
+        print(f"rimp-arm: interrupted{then}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # `rimp-arm list | head`: the reader left, nothing to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -21,7 +21,9 @@ def held_signals():
         yield
         return
     pending: list[int] = []
-    old = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in _HELD}
+    # a handler installed from C (getsignal None) could not be put back: leave it alone
+    held = [s for s in _HELD if signal.getsignal(s) is not None]
+    old = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in held}
     try:
         yield
     finally:
@@ -45,6 +47,8 @@ class Interrupted:
 
     def __enter__(self) -> Interrupted:
         for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is None:  # installed from C: could not be put back
+                continue
             try:
                 self._old[sig] = signal.signal(sig, self._handle)
             except ValueError:  # not the main thread: leave signals alone

@@ -218,3 +218,30 @@ def test_reset_after_a_pickup_holds_as_a_fresh_simulator():
             ref.reset(rimp_arm.model.HOME_QPOS)
         for name in ("act", "ctrl"):
             np.testing.assert_array_equal(used.batch.bind(name), ref.batch.bind(name), name)
+
+
+def test_each_rest_state_is_solved_once_per_process(monkeypatch):
+    """The rest state of every valve, the waist motor too (its stroke and length are NaN,
+    which a dataclass key never matches), is solved once for the same valve, force and
+    supply, from a fresh valve_params as each reset has; another force is solved anew."""
+    from rimp_arm.model import load_model, valve_params
+    from rimp_arm.plants.hydraulic import valves
+
+    solved: list[str] = []
+    real = valves._valve_rest_state
+
+    def counting(p, force, supply):
+        solved.append(p.actuator)
+        return real(p, force, supply)
+
+    model = load_model()  # its home keyframe is held with rest states of its own
+    monkeypatch.setattr(valves, "_valve_rest_state", counting)
+    monkeypatch.setattr(valves, "_REST_STATES", {})
+    first = [valves.valve_rest_state(p, 50.0) for p in valve_params(model)]
+    again = [valves.valve_rest_state(p, 50.0) for p in valve_params(model)]
+    assert solved == ["waist", "shoulder", "elbow"]
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+    again[0][0] = 99.0  # a caller's copy: the kept state is not changed
+    assert valves.valve_rest_state(valve_params(model)[0], 50.0)[0] == first[0][0]
+    valves.valve_rest_state(valve_params(model)[0], 40.0)  # negative control
+    assert solved == ["waist", "shoulder", "elbow", "waist"]

@@ -97,13 +97,23 @@ def _no_half_files(out: Path) -> None:
             pickle.load(f)
 
 
-def _interrupted(out: Path, at: int) -> None:
+def _interrupted(out: Path, at: int, *more: str) -> None:
     """A reproduce into `out` stopped by Ctrl-C in its `at`-th run."""
     CALLS.clear()
     STOP_AT[0] = at
-    code, err = _main("--out", str(out))
+    code, err = _main("--out", str(out), *more)
     STOP_AT[0] = None
     assert code == 130 and "interrupted" in err and "--resume runs the rest" in err, err
+
+
+def test_an_interrupted_tuned_run_lists_the_tunings_not_started(small, tmp_path):
+    """With --tuned, the section-4 tunings and tuned runs are parts of the section: an
+    interrupt before them lists them as not started (without --tuned they are not listed,
+    the test below)."""
+    _interrupted(tmp_path / "out", 2, "--tuned")
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| section 4 tuning | not started |" in report
+    assert "| section 4 tuned runs | not started |" in report
 
 
 def test_interrupted_then_resumed_gives_the_uninterrupted_report(small, tmp_path):
@@ -122,6 +132,7 @@ def test_interrupted_then_resumed_gives_the_uninterrupted_report(small, tmp_path
     report = (out / "report.md").read_text()
     assert "**Interrupted**" in report and "| section 4 | 2 of 4 |" in report
     assert "| section 4 | painting / fixed_p |" in report and "small section" not in report
+    assert "tuning" not in report  # what only --tuned runs is not listed as "not started"
     blob = json.loads((out / "metrics.json").read_text())
     assert blob["interrupted"] is True and len(blob["finished"]["section 4"]) == 2
     assert json.loads((out / "reproduce.json").read_text())["state"] == "interrupted"

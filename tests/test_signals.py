@@ -20,7 +20,7 @@ signal.signal(signal.SIGINT, signal.default_int_handler)
 if sys.argv[1] == "unheld":
     signals._HELD = ()
 p = valve_params(load_model())[1]  # the shoulder: internal leakage, so fsolve is used
-expected = valves._valve_rest_state.__wrapped__(p, 3000.0, None)
+expected = valves._valve_rest_state(p, 3000.0, None)
 
 class Late:  # a value whose conversion to float is where the signal is handled
     def __init__(self, v):
@@ -44,7 +44,9 @@ with signals.Interrupted() as block:
         valves.valve_rest_state(p, 3000.0)
         print("no interrupt")
     except BaseException as exc:
-        print(type(exc).__name__, "done" in calls, signals.interrupt_behind(exc))
+        kept = valves._REST_STATES.get((valves._key(p), 3000.0, None))
+        print(type(exc).__name__, "done" in calls, signals.interrupt_behind(exc),
+              kept is not None and bool(np.allclose(kept, expected, rtol=0, atol=1e-6)))
 """
 
 
@@ -55,14 +57,15 @@ def _case(mode: str) -> str:
 
 
 def test_a_signal_in_minpacks_callback_waits_for_the_solve():
-    """Held: the solve finishes, then the interrupt is a KeyboardInterrupt."""
-    assert _case("held") == ["KeyboardInterrupt", "True", "True"]
+    """Held: the solve finishes (its rest state kept, equal to an uninterrupted solve),
+    then the interrupt is a KeyboardInterrupt."""
+    assert _case("held") == ["KeyboardInterrupt", "True", "True", "True"]
 
 
 def test_unheld_minpack_rewords_the_interrupt():
     """Negative control: not held, MINPACK cuts the solve and raises its own error with no
     trace of the interrupt; only the Interrupted block tells it was one."""
-    assert _case("unheld") == ["error", "False", "True"]
+    assert _case("unheld") == ["error", "False", "True", "False"]
 
 
 def test_interrupt_behind():

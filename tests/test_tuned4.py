@@ -25,7 +25,8 @@ POINTS = {
 
 @pytest.fixture
 def short(monkeypatch):
-    """Real runs of 7.5 s, and the tuning replaced by POINTS (recorded in `tuned`)."""
+    """Real runs of 7.5 s, and the tuning replaced by POINTS; `tuned` records each law
+    tuned and each run ("run")."""
     tuned: list[str] = []
 
     def fake_tune(out, ctrl, quick, workers, echo):
@@ -33,6 +34,7 @@ def short(monkeypatch):
         return T.TuneResult(POINTS[ctrl], 0.9, {}, 8, 0.1)
 
     def run(scenario, controller, params, quick, extra=None):
+        tuned.append("run")
         over = {f"controller.{k}": v for k, v in params.items()} | SHORT | (extra or {})
         return run_scenario(load_for_run(scenario, over, controller))
 
@@ -46,7 +48,9 @@ def short(monkeypatch):
 def test_every_law_runs_with_its_tuned_gains_and_a_resume_keeps_them(short, tmp_path):
     store = cluster.JobStore(tmp_path / "jobs")
     res = tuned4.run_tuned(tmp_path, True, 0, lambda s: None, store)
-    assert short == [ctrl for _, ctrl in tuned4.tuned_laws()]  # every paper-form law, once
+    laws = [ctrl for _, ctrl in tuned4.tuned_laws()]
+    assert [c for c in short if c != "run"] == laws  # every paper-form law tuned, once
+    assert short.count("run") == len(rep.LAWS) * len(rep.CONDITIONS)  # 8 laws x 5 conditions
     assert len(res["claims"]) == 5 and set(res["metrics"]) == set(rep.CONDITIONS)
 
     # the fixed gain's tuned run is the plant's per-joint K_p times 2, on that scenario

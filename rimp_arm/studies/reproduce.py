@@ -39,6 +39,7 @@ from rimp_arm.studies.section4 import (  # noqa: F401  (the names users import f
     _worst,
     evaluate_claims,
 )
+from rimp_arm.studies.tuned4 import GROUP_RUNS, GROUP_TUNING
 
 #: the payload experiment repeated on the soft variant, at its own rated payload
 VARIANT = "rimp1000_rated60"
@@ -494,10 +495,12 @@ TITLES = {
 }
 #: section -> its groups of jobs (`cluster.run_jobs`), as the interrupted report names them
 GROUPS = {
-    "4": ("section 4", "section 4 tuning", "section 4 tuned runs"),  # tuned4.GROUP_*
+    "4": ("section 4", GROUP_TUNING, GROUP_RUNS),
     "3": ("section 3", "section 3 tuning"),
     "map": (),
 }
+#: the groups that only `--tuned` runs
+TUNED_GROUPS = (GROUP_TUNING, GROUP_RUNS, "section 3 tuning")
 #: what `reproduce` keeps in --out besides the report: each finished job, and the options
 #: of the run (--resume needs the same)
 JOBS_DIR, MANIFEST = "jobs", "reproduce.json"
@@ -744,6 +747,8 @@ def _parts(st: _Study) -> list[tuple[str, str]]:
             rows.append((f"section {name}", "all (its report below)"))
             continue
         for group in GROUPS[name]:
+            if group in TUNED_GROUPS and not st.opts.tuned:
+                continue
             planned = st.store.planned.get(group)
             got = len(st.store.finished.get(group, {}))
             rows.append((group, "not started" if planned is None else f"{got} of {len(planned)}"))
@@ -773,6 +778,8 @@ def _finished_runs(st: _Study) -> tuple[list[str], dict[str, dict[str, Any]]]:
                 for i, r in enumerate(runs):
                     label = _label(key) + (f" [{i}]" if len(runs) > 1 else "")
                     m = getattr(r, "metrics", None)
+                    if isinstance(r, dict) and "joints" in r:  # a tuned run keeps its metrics
+                        m = r
                     blob.setdefault(group, {})[label] = m if m is not None else "finished"
                     rows.append(f"| {group} | {label} | {_run_cells(m)} |")
     return rows, blob

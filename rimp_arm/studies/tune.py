@@ -310,7 +310,8 @@ def write_outputs(out: Path, law: str, res: TuneResult, args: Mapping[str, Any])
     _write_text(out / "summary.md", "\n".join(lines))
     blob = {
         "law": law,
-        "best": res.best,
+        "best": res.best,  # points of the space: a scaled gain as its factor
+        "controller": values,  # the law's parameters, per joint where scaled
         "best_value": res.best_value,
         "table": res.table,
         "trials": res.ntrials,

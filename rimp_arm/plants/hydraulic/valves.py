@@ -172,13 +172,34 @@ def _land_opening(p: ValveParams, z: float) -> float:
     return max(z - p.overlap, 0.0) / (1.0 - p.overlap)
 
 
+#: the rest states solved in this process, by NaN-safe valve key, force and supply
+_REST_STATES: dict[tuple, np.ndarray] = {}
+_REST_STATES_MAX = 4096
+
+
+def _key(p: ValveParams) -> tuple:
+    # a motor's stroke and length are NaN, and NaN != NaN: a dataclass key would never hit
+    return tuple(
+        None if isinstance(v, float) and v != v else v
+        for v in (getattr(p, f) for f in ValveParams.__dataclass_fields__)
+    )
+
+
 def valve_rest_state(p: ValveParams, force: float, supply: float | None = None) -> np.ndarray:
     """(spool, p_A, p_B) at rest with p_A A_A - p_B A_B = force (N) (`_valve_rest_state`),
     computed once per process for the same arguments (repeated runs reset alike). A Ctrl-C
     waits for the solve: landing inside scipy's MINPACK callback it would come out as
     MINPACK's own error, not as an interrupt."""
-    with held_signals():
-        return _valve_rest_state(p, float(force), None if supply is None else float(supply)).copy()
+    args = (float(force), None if supply is None else float(supply))
+    key = (_key(p), *args)
+    state = _REST_STATES.get(key)
+    if state is None:
+        with held_signals():  # kept before a held Ctrl-C is delivered: the solve is done
+            state = _valve_rest_state(p, *args)
+            if len(_REST_STATES) >= _REST_STATES_MAX:
+                _REST_STATES.clear()
+            _REST_STATES[key] = state
+    return state.copy()
 
 
 class BeyondCapacity(ValueError):
@@ -205,7 +226,6 @@ def _beyond_capacity(p: ValveParams, force: float, most: float, supply: float) -
     )
 
 
-@functools.lru_cache(maxsize=4096)
 def _valve_rest_state(p: ValveParams, force: float, supply: float | None) -> np.ndarray:
     """(spool, p_A, p_B) at which `p`'s valve passes no net flow into either chamber with the
     actuator at rest and p_A A_A - p_B A_B = force (N): the state a real valve holds a load
