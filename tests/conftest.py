@@ -25,3 +25,33 @@ def step_response(model, joint: int, current: float, nstep: int = 200, data=None
         qvel[k] = d.qvel[joint]
         act[k] = d.act
     return qvel, act, d
+
+
+def ctrl_c_when(argv, ready, *, delay: float = 0.0, timeout: float = 120.0, **popen):
+    """Start argv in its own process group, wait until ready() (at most `timeout` s, failing
+    with the process's output if it ends first), then send SIGINT to the whole group, as a
+    terminal's Ctrl-C does, `delay` s later. Returns (the process, stdout, stderr): its
+    returncode and pid (the group's id); the group is killed if it outlives the interrupt
+    by a minute."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    run = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        **popen,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + timeout
+        while not ready():
+            assert time.monotonic() < deadline and run.poll() is None, run.communicate()
+            time.sleep(0.02)
+        time.sleep(delay)
+        os.killpg(run.pid, signal.SIGINT)
+        out, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    return run, out, err

@@ -13,16 +13,14 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import os
 import pickle
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from conftest import ctrl_c_when
 
 from rimp_arm import cli
 from rimp_arm.engine.runner import load_for_run, run_scenario
@@ -39,7 +37,7 @@ def _short_run(law: str):
     """A real 2 s painting run; the STOP_AT-th call is interrupted as Ctrl-C would be."""
     CALLS.append(law)
     if STOP_AT[0] is not None and len(CALLS) == STOP_AT[0]:
-        raise KeyboardInterrupt  # what config.options.Interrupted raises on SIGINT
+        raise KeyboardInterrupt  # what rimp_arm.signals.Interrupted raises on SIGINT
     return run_scenario(load_for_run("painting_line", {"scenario.duration": 2.0}, law))
 
 
@@ -262,21 +260,9 @@ def test_sigint_then_resume_gives_the_uninterrupted_report(section, kept, at_lea
     fresh, out = tmp_path / "fresh", tmp_path / "out"
     p = subprocess.run([*base, "--quiet", "--out", str(fresh)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    run = subprocess.Popen(
-        [*base, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 120
-        while len(list(out.glob(kept))) < at_least:
-            assert time.monotonic() < deadline and run.poll() is None, run.communicate()
-            time.sleep(0.02)
-        os.killpg(run.pid, signal.SIGINT)
-        _, err = run.communicate(timeout=60)
-    finally:
-        if run.poll() is None:
-            os.killpg(run.pid, signal.SIGKILL)
-            run.wait()
+    run, _, err = ctrl_c_when(
+        [*base, "--out", str(out)], lambda: len(list(out.glob(kept))) >= at_least
+    )
     assert run.returncode == 130 and "SIGINT: interrupted" in err, err
     assert "Traceback" not in err and "\r" not in err
     assert "**Interrupted**" in (out / "report.md").read_text()

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import ctrl_c_when
 
 import rimp_arm
 import rimp_arm.studies.sweep as sweep_mod  # `rimp_arm.sweep` is the function
@@ -295,22 +296,12 @@ def test_interrupt_keeps_finished_chunks_and_resume_runs_the_rest(cluster, tmp_p
     argv += ["plant.supply_pressure=uniform(11e6,14e6)", "--samples", "5", "--seed", "2"]
     argv += ["--set", "scenario.duration=3.0", "--set", "events.0.t=1.0", "--chunk-size", "2"]
     argv += ["--workers", "1"]
-    p = subprocess.Popen(
-        argv, cwd=tmp_path, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-        start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 120
-        while not list((out / "parts").glob("chunk-*.parquet")):
-            assert time.monotonic() < deadline and p.poll() is None, p.communicate()
-            time.sleep(0.02)
-        time.sleep(0.3)  # past the first progress line
-        os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+
+    def first_chunk() -> bool:
+        return bool(list((out / "parts").glob("chunk-*.parquet")))
+
+    # 0.3 s after the first chunk: past the first progress line
+    p, _, err = ctrl_c_when(argv, first_chunk, delay=0.3, cwd=tmp_path)
     assert p.returncode == 130, err
     assert "--resume runs the rest" in err and "Traceback" not in err
     assert "rimp-arm sweep: " in err and " simulations (" in err  # the line progress (no tty)
