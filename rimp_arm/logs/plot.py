@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -94,25 +95,32 @@ class PlotSink:
         self._started = False
         self.written = self._render()
 
+    def _series(self) -> SimpleNamespace:
+        """What was recorded, as arrays (rows: samples or intervals; last axis: joints)."""
+        nj = len(self.arm.joints)
+        internals = {k: np.asarray(v).reshape(-1, nj) for k, v in self._internals.items()}
+        # an internal in rad (a reference model's output y) is drawn with r and psi
+        beside = {k: v for k, v in internals.items() if self._units.get(k) == "rad"}
+        t, pt = np.asarray(self._t), np.asarray(self._p_t)
+        return SimpleNamespace(
+            t=t,
+            err=np.asarray(self._err).reshape(-1, nj),
+            internals={k: v for k, v in internals.items() if k not in beside},
+            beside=beside,
+            pt=pt,
+            p=np.asarray(self._p).reshape(len(self._p), 3 * len(self._chan), nj),
+            t_end=max([*t, *pt, 0.0]) or 1.0,
+            ref=np.asarray(self._ref).reshape(-1, nj),
+            psi=np.asarray(self._psi).reshape(-1, nj),
+            u=np.asarray(self._u).reshape(-1, 3, nj),
+        )
+
     def _render(self) -> Path:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        joints = self.arm.joints
-        t = np.asarray(self._t)
-        err = np.asarray(self._err).reshape(-1, len(joints))
-        internals = {k: np.asarray(v).reshape(-1, len(joints)) for k, v in self._internals.items()}
-        # an internal in rad (a reference model's output y) is drawn with r and psi
-        beside = {k: v for k, v in internals.items() if self._units.get(k) == "rad"}
-        internals = {k: v for k, v in internals.items() if k not in beside}
-        pt = np.asarray(self._p_t)
+        joints, d = self.arm.joints, self._series()
         nch = len(self._chan)
-        p = np.asarray(self._p).reshape(len(self._p), 3 * nch, len(joints))
-        t_end = max([*t, *pt, 0.0]) or 1.0
-
-        ref = np.asarray(self._ref).reshape(-1, len(joints))
-        psi = np.asarray(self._psi).reshape(-1, len(joints))
-        u = np.asarray(self._u).reshape(-1, 3, len(joints))
         fig = Figure(figsize=(15, 12), dpi=self.dpi, layout="constrained")
         FigureCanvasAgg(fig)
         nrow = 4 if nch else 3  # a plant without drive channels: no fourth row
@@ -123,68 +131,81 @@ class PlotSink:
             f"{scn['controller']['period'] * 1e3:g} ms, 1 LSB = {self.lsb * 1e3:.3f} mrad"
         )
         for j, name in enumerate(joints):
-            ax = axes[0, j]
-            ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.15, lw=0, label="+-1 LSB")
-            if len(t):
-                if len(t) <= 1500:  # markers while they stay apart
-                    ax.plot(t, err[:, j], ".-", ms=2, lw=0.8, color="tab:blue", label="error")
-                else:  # a long run: the min/max envelope per bin, which stays readable
-                    tb, lo, hi = _envelope(t, err[:, j], 600)
-                    ax.fill_between(tb, lo, hi, color="tab:blue", alpha=0.5, lw=0, label="error")
-                within = np.mean(np.abs(err[:, j]) <= 1.0) * 100
-                ax.set_title(f"{name}: error at the samples ({within:.0f}% within 1 LSB)")
-                lim = max(3.0, float(np.nanpercentile(np.abs(err[:, j]), 99.5)) * 1.2)
-                ax.set_ylim(-lim, lim)
-            else:
-                ax.set_title(f"{name}: error at the samples")
-            ax.set_ylabel("r - psi (LSB)")
-
-            ax = axes[1, j]
-            if internals:
-                for key, v in internals.items():
-                    unit = self._units.get(key, "")
-                    ax.plot(t[: len(v)], v[:, j], lw=1.0, label=f"{key} ({unit})" if unit else key)
-                units = {self._units.get(key, "") for key in internals} - {""}
-                ax.set_ylabel("controller state" + (f" ({units.pop()})" if len(units) == 1 else ""))
-                ax.legend(loc="best", fontsize=8)
-            else:
-                ax.text(0.5, 0.5, "no controller state", ha="center", transform=ax.transAxes)
-            ax.set_title(f"{name}: " + (", ".join(internals) or "controller state"))
-
-            ax = axes[2, j]
-            if len(t):
-                ax.plot(t, ref[:, j], lw=1.2, color="0.4", label="reference r")
-                ax.plot(t, psi[:, j], lw=0.8, color="tab:blue", ls="--", label="encoder psi")
-                for key, v in beside.items():
-                    ax.plot(t[: len(v)], v[:, j], lw=0.8, color="tab:green", ls=":", label=key)
-                ax2 = ax.twinx()
-                ax2.fill_between(t, u[:, 0, j], u[:, 2, j], color="tab:red", alpha=0.2, lw=0)
-                ax2.plot(t, u[:, 1, j], lw=0.8, color="tab:red", label="command (mean)")
-                ax2.set_ylabel(self.run.plant.command[0].replace("_", " "), color="tab:red")
-                ax.legend(loc="upper left", fontsize=8)
-            ax.set_title(
-                f"{name}: r, psi{''.join(', ' + k for k in beside)} (rad); command (min/mean/max)"
-            )
-            ax.set_ylabel("rad")
-
-            if not nch:
-                ax.set_xlabel("t (s)")
-                ax.set_xlim(0.0, t_end)
-                continue
-            ax = axes[3, j]
-            if len(pt) and nch:
-                for c_i, c in enumerate(self._chan):
-                    color = CHANNEL_COLORS[c_i % len(CHANNEL_COLORS)]
-                    lo, mid, hi = (p[:, 3 * c_i + k, j] * c.display_scale for k in range(3))
-                    ax.fill_between(pt, lo, hi, color=color, alpha=0.25, lw=0)
-                    ax.plot(pt, mid, lw=1.0, color=color, label=c.label.strip() or c.name)
-                ax.legend(loc="best", fontsize=8)
-            ax.set_title(f"{name}: {self._title or 'drive channels'} (interval min/mean/max)")
+            self._error_row(axes[0, j], name, j, d)
+            self._state_row(axes[1, j], name, j, d)
+            self._tracking_row(axes[2, j], name, j, d)
+            last = axes[3, j] if nch else axes[2, j]
             if nch:
-                ax.set_ylabel(self._chan[0].display_unit or self._chan[0].unit)
-            ax.set_xlabel("t (s)")
-            ax.set_xlim(0.0, t_end)
+                self._drive_row(last, name, j, d)
+            last.set_xlabel("t (s)")
+            last.set_xlim(0.0, d.t_end)
+        self._mark_events(axes)
+        axes[0, -1].legend(loc="upper right", fontsize=8)
 
+        write_atomic(self.path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
+        return self.path
+
+    def _error_row(self, ax, name: str, j: int, d: SimpleNamespace) -> None:
+        """r - psi at the samples (LSB) against the +-1 LSB band."""
+        ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.15, lw=0, label="+-1 LSB")
+        if len(d.t):
+            if len(d.t) <= 1500:  # markers while they stay apart
+                ax.plot(d.t, d.err[:, j], ".-", ms=2, lw=0.8, color="tab:blue", label="error")
+            else:  # a long run: the min/max envelope per bin, which stays readable
+                tb, lo, hi = _envelope(d.t, d.err[:, j], 600)
+                ax.fill_between(tb, lo, hi, color="tab:blue", alpha=0.5, lw=0, label="error")
+            within = np.mean(np.abs(d.err[:, j]) <= 1.0) * 100
+            ax.set_title(f"{name}: error at the samples ({within:.0f}% within 1 LSB)")
+            lim = max(3.0, float(np.nanpercentile(np.abs(d.err[:, j]), 99.5)) * 1.2)
+            ax.set_ylim(-lim, lim)
+        else:
+            ax.set_title(f"{name}: error at the samples")
+        ax.set_ylabel("r - psi (LSB)")
+
+    def _state_row(self, ax, name: str, j: int, d: SimpleNamespace) -> None:
+        """The law's internal state (gains, estimates) in its own units."""
+        if d.internals:
+            for key, v in d.internals.items():
+                unit = self._units.get(key, "")
+                ax.plot(d.t[: len(v)], v[:, j], lw=1.0, label=f"{key} ({unit})" if unit else key)
+            units = {self._units.get(key, "") for key in d.internals} - {""}
+            ax.set_ylabel("controller state" + (f" ({units.pop()})" if len(units) == 1 else ""))
+            ax.legend(loc="best", fontsize=8)
+        else:
+            ax.text(0.5, 0.5, "no controller state", ha="center", transform=ax.transAxes)
+        ax.set_title(f"{name}: " + (", ".join(d.internals) or "controller state"))
+
+    def _tracking_row(self, ax, name: str, j: int, d: SimpleNamespace) -> None:
+        """r, psi (and a reference model's y) in rad; the command's min/mean/max beside."""
+        if len(d.t):
+            ax.plot(d.t, d.ref[:, j], lw=1.2, color="0.4", label="reference r")
+            ax.plot(d.t, d.psi[:, j], lw=0.8, color="tab:blue", ls="--", label="encoder psi")
+            for key, v in d.beside.items():
+                ax.plot(d.t[: len(v)], v[:, j], lw=0.8, color="tab:green", ls=":", label=key)
+            ax2 = ax.twinx()
+            ax2.fill_between(d.t, d.u[:, 0, j], d.u[:, 2, j], color="tab:red", alpha=0.2, lw=0)
+            ax2.plot(d.t, d.u[:, 1, j], lw=0.8, color="tab:red", label="command (mean)")
+            ax2.set_ylabel(self.run.plant.command[0].replace("_", " "), color="tab:red")
+            ax.legend(loc="upper left", fontsize=8)
+        ax.set_title(
+            f"{name}: r, psi{''.join(', ' + k for k in d.beside)} (rad); command (min/mean/max)"
+        )
+        ax.set_ylabel("rad")
+
+    def _drive_row(self, ax, name: str, j: int, d: SimpleNamespace) -> None:
+        """The plant's drive channels (pressures, currents), min/mean/max per interval."""
+        if len(d.pt):
+            for c_i, c in enumerate(self._chan):
+                color = CHANNEL_COLORS[c_i % len(CHANNEL_COLORS)]
+                lo, mid, hi = (d.p[:, 3 * c_i + k, j] * c.display_scale for k in range(3))
+                ax.fill_between(d.pt, lo, hi, color=color, alpha=0.25, lw=0)
+                ax.plot(d.pt, mid, lw=1.0, color=color, label=c.label.strip() or c.name)
+            ax.legend(loc="best", fontsize=8)
+        ax.set_title(f"{name}: {self._title or 'drive channels'} (interval min/mean/max)")
+        ax.set_ylabel(self._chan[0].display_unit or self._chan[0].unit)
+
+    def _mark_events(self, axes) -> None:
+        """Each event as a dashed line on every axis, named on the first."""
         for ev_t, color, text in self._events:
             for ax in axes.ravel():
                 ax.axvline(ev_t, color=color, ls="--", lw=1.0)
@@ -197,7 +218,3 @@ class PlotSink:
                 fontsize=8,
                 color=color,
             )
-        axes[0, -1].legend(loc="upper right", fontsize=8)
-
-        write_atomic(self.path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
-        return self.path
