@@ -146,6 +146,18 @@ class Simulator:
         self.nsim = int(nsim)
         self.batch = Batch(model, self.nsim, nthread=nthread)
         self.timestep = float(model.opt.timestep)
+        self._find_arm(model)
+        self._find_payload(model)
+        self._find_drive(model, drive)
+        self.command_scale = None if command_scale is None else np.asarray(command_scale, float)
+        #: whether the batch holds per-simulation model fields (else get_model(i) is the
+        #: model itself, and reset need not copy it)
+        self._per_sim_model = False
+        self._scratch = mujoco.MjData(model)
+        self.step_count = 0
+
+    def _find_arm(self, model: mujoco.MjModel) -> None:
+        """The arm's joints and their addresses in qpos and qvel."""
         #: the arm's joints (rimp_arm.arm.arm_joints), the order of arm_qpos and arm_qvel
         self.joints = arm_joints(model)
         self.arm_qpos_adr = np.array([model.joint(j).qposadr[0] for j in self.joints])
@@ -153,6 +165,9 @@ class Simulator:
         a = self.arm_qpos_adr
         contiguous = np.array_equal(a, np.arange(a[0], a[0] + len(a)))
         self._arm_q = slice(int(a[0]), int(a[0]) + len(a)) if contiguous else a
+
+    def _find_payload(self, model: mujoco.MjModel) -> None:
+        """The payload, its weld to the flange and what holding it needs."""
         self.weld = model.equality("payload_weld").id
         self.payload = model.body("payload").id
         self.forearm = flange_body(model)
@@ -179,6 +194,10 @@ class Simulator:
                 "needs a body with gravcomp for MuJoCo to evaluate it (rimp_arm.model gives "
                 "the payload a negligible one)"
             )
+        self._inertia_per_kg = model.body_inertia[self.payload] / model.body_mass[self.payload]
+
+    def _find_drive(self, model: mujoco.MjModel, drive: Drive | None) -> None:
+        """The drive and its parameters: compiled, and each simulation's nominal."""
         self.drive = drive_for(model) if drive is None else drive
         self._slots = {p: self.drive.slots(model, p) for p in self.drive.params}
         fresh = mujoco.MjData(model)
@@ -189,13 +208,6 @@ class Simulator:
         self.nominal = {
             p: np.broadcast_to(v, (self.nsim, len(v))).copy() for p, v in self.compiled.items()
         }
-        self.command_scale = None if command_scale is None else np.asarray(command_scale, float)
-        self._inertia_per_kg = model.body_inertia[self.payload] / model.body_mass[self.payload]
-        #: whether the batch holds per-simulation model fields (else get_model(i) is the
-        #: model itself, and reset need not copy it)
-        self._per_sim_model = False
-        self._scratch = mujoco.MjData(model)
-        self.step_count = 0
         #: (simulation, one line) per thing that went wrong in a run (a refused pick-up, ...)
         self.problems: list[tuple[int, str]] = []
         #: simulation -> the MuJoCo error that stopped it (it keeps its state; the others run)
