@@ -256,6 +256,20 @@ class McapSink:
         )
         self._writer = w
         w.add_metadata("rimp-arm", self._metadata(run))
+        self._open_channels(run, w)
+        nrow = self._block_template(arm)
+        self._scene_setup(run, arm)
+        self._pending: list[tuple[int, int, bytes]] = []  # (ns, channel, payload)
+        # the geometry at t = 0 in a chunk of its own: on disk before the first block
+        self._pending.append(self._scene_message(0))
+        self._next_scene_ns = self._scene_every_ns
+        self._flush_pending(None)
+        self._buffer = StepBuffer(arm, self.sim, nrow, self._write_block)
+        self._buffer.initial(run.sim)
+
+    def _open_channels(self, run: Any, w: BlockWriter) -> None:
+        """Every channel with its schema: joint states, /tf, the scene, the controller, the
+        events and the log."""
 
         def channel(topic: str, schema: Schema | None, encoding: str) -> int:
             sid = 0 if schema is None else w.add_schema(schema.name, schema.encoding, schema.data)
@@ -272,7 +286,9 @@ class McapSink:
         self._internals = self._internal_names(run)
         ctrl_schema, _ = protopack.controller_schema(self._internals, run.plant.command[0])
         self._ctrl_layout = protopack.controller_layout(
-            arm.joints, run.nstep_interval, [protopack.proto_name(k) for k in self._internals]
+            self.arm.joints,
+            run.nstep_interval,
+            [protopack.proto_name(k) for k in self._internals],
         )
         self._samples: list[Sample] = []
         self._ctrl = channel(
@@ -291,6 +307,9 @@ class McapSink:
         )
         self._log = channel("/log", Log.get_schema(), "protobuf")
 
+    def _block_template(self, arm: Arm) -> int:
+        """The rows of a block (joint states and /tf per physics step) with every constant
+        byte in place, each block starting as a copy; returns the rows per block."""
         self._js_layout = protopack.joint_states_layout(arm.joints, self._fields)
         self._tf_layout = protopack.frame_transforms_layout(WORLD, arm.frames.names)
         row_dtype = np.dtype(
@@ -299,14 +318,16 @@ class McapSink:
                 ("tf", message_dtype(self._tf_layout.dtype)),
             ]
         )
-        # a block's rows with every constant byte in place: each block starts as a copy
         nrow = max(1, int(round(self.block_s / arm.timestep)))
         template = np.zeros(nrow, dtype=row_dtype)
         for name, layout in (("js", self._js_layout), ("tf", self._tf_layout)):
             layout.fill_constants(template[name]["data"])
         self._row_dtype = row_dtype
         self._rows_template = template.tobytes()
+        return nrow
 
+    def _scene_setup(self, run: Any, arm: Arm) -> None:
+        """The scene's primitives with the tool path, and how often the scene is sent."""
         period = max(run.scenario["controller"]["period"], arm.timestep)
         t_end = run.scenario["scenario"]["duration"]
         every = max(1, math.ceil((t_end / period) / self.path_points))
@@ -314,14 +335,6 @@ class McapSink:
         tool_path = np.asarray(run.reference.tool(np.minimum(t_path, t_end)))
         self._primitives = scene_primitives(run.model, tool_path)
         self._scene_every_ns = int(round(self.scene_period_s * 1e9))
-
-        self._pending: list[tuple[int, int, bytes]] = []  # (ns, channel, payload)
-        # the geometry at t = 0 in a chunk of its own: on disk before the first block
-        self._pending.append(self._scene_message(0))
-        self._next_scene_ns = self._scene_every_ns
-        self._flush_pending(None)
-        self._buffer = StepBuffer(arm, self.sim, nrow, self._write_block)
-        self._buffer.initial(run.sim)
 
     def physics(self, step0: int, records: Mapping[str, np.ndarray], control: np.ndarray) -> None:
         self._buffer.push(step0, records, control)
