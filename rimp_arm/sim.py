@@ -428,8 +428,26 @@ class Simulator:
         the compiled ones (as `Plant.reset` fills them in). HoldError if one cannot be
         held there."""
         ids = np.asarray(ids, dtype=int)
-        model, b, p = self.model, self.batch, self.payload
+        model, b = self.model, self.batch
         b.reset(ids, keyframe=model.key("home").id)
+        self._reset_fields(ids, values)
+        self._reset_states(ids, arm_qpos, payload_at)
+        if payload_at is not None:
+            self.payload_drop(ids)
+        b.bind("qvel")[ids] = 0.0
+        if payload_at is None and self.hold == "rigid":
+            relpose = model.eq_data[self.weld]  # the weld's pose: the flange
+            self._hold(ids, relpose[3:6], relpose[6:10])
+        b.forward(ids)
+        done = set(ids.tolist())
+        for i in done:
+            self.errors.pop(i, None)
+        self.problems = [(i, text) for i, text in self.problems if i not in done]
+
+    def _reset_fields(self, ids: np.ndarray, values: Sequence[Mapping[str, float]]) -> None:
+        """Simulations ids' model fields as compiled, then their given payload mass and
+        drive parameters (`reset_ids`' values)."""
+        model, b, p = self.model, self.batch, self.payload
         was = ids[self.held[ids]]
         if len(was):  # the forearm's own inertial again
             self.held[was] = False
@@ -458,6 +476,13 @@ class Simulator:
             if len(sel):
                 self.set_drive_param(param, given_values[given], sel)
             self.nominal[param][ids] = self.drive_param(param)[ids]
+
+    def _reset_states(
+        self, ids: np.ndarray, arm_qpos: np.ndarray, payload_at: Sequence[float] | None
+    ) -> None:
+        """Simulations ids at rest at arm_qpos, held by their drive: qpos, act and ctrl,
+        solved once per payload mass and drive parameters (HoldError if not possible)."""
+        model, b = self.model, self.batch
         masses = self.payload_mass()
         live = {param: self.drive_param(param) for param in self.drive.params}
         qpos, act, ctrl = b.bind("qpos"), b.bind("act"), b.bind("ctrl")
@@ -479,17 +504,6 @@ class Simulator:
                     raise HoldError(int(i), exc) from None
                 cache[key] = (d.qpos.copy(), d.act.copy(), self.drive.holding_ctrl(m, d))
             qpos[i], act[i], ctrl[i] = cache[key]
-        if payload_at is not None:
-            self.payload_drop(ids)
-        b.bind("qvel")[ids] = 0.0
-        if payload_at is None and self.hold == "rigid":
-            relpose = model.eq_data[self.weld]  # the weld's pose: the flange
-            self._hold(ids, relpose[3:6], relpose[6:10])
-        b.forward(ids)
-        done = set(ids.tolist())
-        for i in done:
-            self.errors.pop(i, None)
-        self.problems = [(i, text) for i, text in self.problems if i not in done]
 
     def arm_qpos(self) -> np.ndarray:
         """Joint positions (rad), (nsim, njoint)."""
