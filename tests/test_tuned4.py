@@ -39,7 +39,7 @@ def short(monkeypatch):
         return run_scenario(load_for_run(scenario, over, controller))
 
     monkeypatch.setattr(tuned4, "_tune_law", fake_tune)
-    monkeypatch.setattr(tuned4, "_overrides", lambda quick: dict(SHORT))
+    monkeypatch.setattr(rep, "quick_overrides", lambda quick: dict(SHORT))
     monkeypatch.setattr(rep, "_run", run)
     return tuned
 

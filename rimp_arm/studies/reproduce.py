@@ -9,7 +9,7 @@ import os
 import shutil
 import signal
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -474,14 +474,18 @@ def _identify_lines(ident: Mapping[str, Any]) -> list[str]:
     ]
 
 
-def section4_lines(s4: Section4, quick: bool, plots: list[str]) -> list[str]:
-    """The report's section 4, written from what `run_section4` gave."""
+def section4_lines(
+    s4: Section4, quick: bool, plots: list[str], tuned: Sequence[str] = ()
+) -> list[str]:
+    """The report's section 4, written from what `run_section4` gave (and the lines of
+    `--tuned`, `tuned4.tuned_lines`, before the plots)."""
     return [
         *_intro_lines(s4, quick),
         *_claims_lines(s4),
         *_results_lines(s4.metrics),
         *_payload_experiment(s4.metrics, s4.runs, s4.variant),
         *_identify_lines(s4.ident),
+        *tuned,
         "## Plots",
         "",
         *(f"![{p}]({p})" for p in plots),
@@ -543,22 +547,22 @@ class _Study:
 
 def _section4(st: _Study) -> None:
     s4 = run_section4(st.opts.quick, st.workers, st.echo, st.store, st.progress)
-    st.lines += section4_lines(s4, st.opts.quick, _plots(st.out, s4.runs, _events_of(s4)))
     st.blob.update(claims=s4.claims, identify=s4.ident, table_convergence=s4.slow)
     st.blob["results"] = s4.metrics
     st.summary += [*_intro_lines(s4, st.opts.quick), *_claims_lines(s4)]
+    tuned_part: list[str] = []
     if st.opts.tuned:
-        from rimp_arm.studies.tuned4 import run_tuned, tuned_lines
+        from rimp_arm.studies.tuned4 import run_tuned, tuned_lines, verdict_table
 
         st.echo("  section 4 --tuned: every law tuned under one budget")
         tuned = run_tuned(st.out, st.opts.quick, st.workers, st.echo, st.store, st.progress)
         default = {"metrics": s4.metrics, "claims": s4.claims}
-        lines = tuned_lines(tuned, default, st.opts.quick)
-        st.lines[st.lines.index("## Plots") : st.lines.index("## Plots")] = lines
+        tuned_part = tuned_lines(tuned, default, st.opts.quick)
         st.blob["tuned"] = tuned
-        head = lines.index("| claim | default gains | tuned gains |")
         st.summary += ["Verdicts with the gains tuned under one budget (`--tuned`):", ""]
-        st.summary += [*lines[head : lines.index("", head)], ""]
+        st.summary += [*verdict_table(tuned, default), ""]
+    plots = _plots(st.out, s4.runs, _events_of(s4))
+    st.lines += section4_lines(s4, st.opts.quick, plots, tuned_part)
 
 
 def _section3(st: _Study) -> None:

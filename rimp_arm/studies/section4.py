@@ -32,6 +32,11 @@ CONDITIONS: dict[str, str] = {
 VERY_RARELY = 0.95  # "very rarely exceeded one bit": at least 95% of instants within 1 LSB
 
 
+def quick_overrides(quick: bool) -> dict[str, Any]:
+    """What `--quick` sets in every section-4 run: 8 s, past the last event (7 s)."""
+    return {"scenario.duration": 8.0} if quick else {}
+
+
 def _run(
     scenario: str,
     controller: str,
@@ -41,8 +46,7 @@ def _run(
 ) -> RunResult:
     overrides: dict[str, Any] = {f"controller.{k}": v for k, v in params.items()}
     overrides.update(extra or {})
-    if quick:
-        overrides["scenario.duration"] = 8.0
+    overrides.update(quick_overrides(quick))
     return run_scenario(load_for_run(scenario, overrides, controller))
 
 

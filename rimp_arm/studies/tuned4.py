@@ -15,7 +15,11 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from rimp_arm.studies import section4
+from rimp_arm.studies import tune as T
 from rimp_arm.studies.cluster import JobStore, run_jobs
+from rimp_arm.studies.reproduce3 import TUNE_BUDGET, TUNE_BUDGET_QUICK, claim_lines
+from rimp_arm.studies.section4 import CONDITIONS, LAWS, _w, evaluate_claims
 
 #: the training scenario: "tuned for nominal conditions" (the design notes' claim)
 TRAIN = ("painting_line",)
@@ -26,21 +30,12 @@ GROUP_TUNING, GROUP_RUNS = "section 4 tuning", "section 4 tuned runs"
 
 def tuned_laws() -> list[tuple[str, str]]:
     """(label, controller) of the laws tuned: each law of section 4 in the paper's form."""
-    from rimp_arm.studies.section4 import LAWS
-
     return [(label, ctrl) for label, ctrl, params in LAWS if not params]
-
-
-def _overrides(quick: bool) -> dict[str, Any]:
-    return {"scenario.duration": 8.0} if quick else {}  # as section 4's own runs
 
 
 def _tune_law(out: Path, ctrl: str, quick: bool, workers: int | None, echo):
     """One law tuned under the report's budget (its study in out/tune4/<law>)."""
     import shutil
-
-    from rimp_arm.studies import tune as T
-    from rimp_arm.studies.reproduce3 import TUNE_BUDGET, TUNE_BUDGET_QUICK
 
     where = out / "tune4" / ctrl
     shutil.rmtree(where, ignore_errors=True)  # this report's own study, made anew
@@ -52,7 +47,7 @@ def _tune_law(out: Path, ctrl: str, quick: bool, workers: int | None, echo):
         T.declared_space(ctrl),
         where,
         **(TUNE_BUDGET_QUICK if quick else TUNE_BUDGET),
-        overrides=_overrides(quick),
+        overrides=section4.quick_overrides(quick),
         workers=workers or 0,
         echo=echo,
     )
@@ -63,12 +58,9 @@ def _tuned_metrics(
 ) -> dict[str, Any]:
     """The metrics of one run of ctrl at a tuned point (factors on this scenario's plant
     values where the space scales), with `extra` parameters (the literal sign)."""
-    from rimp_arm.studies import tune as T
-    from rimp_arm.studies.section4 import _run
-
     space = T.declared_space(ctrl)
-    params = T.absolute(point, space, T.defaults(scenario, ctrl, _overrides(quick)))
-    return _run(scenario, ctrl, {**params, **extra}, quick).metrics
+    base = T.defaults(scenario, ctrl, section4.quick_overrides(quick))
+    return section4._run(scenario, ctrl, {**T.absolute(point, space, base), **extra}, quick).metrics
 
 
 def run_tuned(
@@ -82,8 +74,6 @@ def run_tuned(
     """Tune each law, run all of section 4's laws in every condition with the tuned gains
     and judge the claims on them: {best, trials, metrics, claims}. Each tuning and each run
     goes into `store` when given; one kept there is not done again."""
-    from rimp_arm.studies.section4 import CONDITIONS, LAWS, evaluate_claims
-
     laws = tuned_laws()
     what = {label: (_tune_law, ctrl, quick) for label, ctrl in laws}  # its identity
     kept = store.load(GROUP_TUNING, what) if store is not None else {}
@@ -120,18 +110,25 @@ def run_tuned(
 
 
 def _point(ctrl: str, point: Mapping[str, float]) -> str:
-    from rimp_arm.studies import tune as T
-
     return T._fmt(point, T.declared_space(ctrl))
+
+
+def verdict_table(tuned: Mapping[str, Any], default: Mapping[str, Any]) -> list[str]:
+    """Each claim's verdict with the default and with the tuned gains, a table row each."""
+    verdict = {True: "holds", False: "does not hold"}
+    return [
+        "| claim | default gains | tuned gains |",
+        "|---|---|---|",
+        *(
+            f"| {d['claim'].split(';')[0]} | {verdict[d['holds']]} | {verdict[t['holds']]} |"
+            for d, t in zip(default["claims"], tuned["claims"], strict=True)
+        ),
+    ]
 
 
 def tuned_lines(tuned: Mapping[str, Any], default: Mapping[str, Any], quick: bool) -> list[str]:
     """The report's side-by-side part: the budget, default -> tuned per law and condition,
     and each claim's verdict with the default and the tuned gains."""
-    from rimp_arm.studies import tune as T
-    from rimp_arm.studies.reproduce3 import TUNE_BUDGET, TUNE_BUDGET_QUICK, claim_lines
-    from rimp_arm.studies.section4 import CONDITIONS, _w
-
     budget = TUNE_BUDGET_QUICK if quick else TUNE_BUDGET
     laws = tuned_laws()
     spaces = "; ".join(
@@ -148,11 +145,6 @@ def tuned_lines(tuned: Mapping[str, Any], default: Mapping[str, Any], quick: boo
         rows.append(
             f"| {label} | {_point(ctrl, tuned['best'][label])} | " + " | ".join(cells) + " |"
         )
-    verdict = {True: "holds", False: "does not hold"}
-    claim_rows = [
-        f"| {d['claim'].split(';')[0]} | {verdict[d['holds']]} | {verdict[t['holds']]} |"
-        for d, t in zip(default["claims"], tuned["claims"], strict=True)
-    ]
     return [
         "## Default and tuned gains (`--tuned`)",
         "",
@@ -171,9 +163,7 @@ def tuned_lines(tuned: Mapping[str, Any], default: Mapping[str, Any], quick: boo
         "|---|---|" + "---|" * len(CONDITIONS),
         *rows,
         "",
-        "| claim | default gains | tuned gains |",
-        "|---|---|---|",
-        *claim_rows,
+        *verdict_table(tuned, default),
         "",
         "The claims judged with the tuned gains:",
         "",
