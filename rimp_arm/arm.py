@@ -5,7 +5,9 @@ An arm model (a plant's MJCF or MjSpec, composed by its plant package) has
 - its arm joints: every hinge or slide joint, in model order (the payload's free joint is
   not one), one actuator per joint named like it;
 - a payload: the body `payload` with the free joint `payload_free`, held on the flange by
-  the weld equality `payload_weld` (body1 is the flange body) and a keyframe `home`;
+  the weld equality `payload_weld` (body1 is the flange body) and a keyframe `home` (a
+  model compiled for a run that never releases it has neither: a mocap body and the
+  custom fields of `rimp_arm.plants.lean`, read through `payload_grip`);
 - a site `tool` on the flange body (the tool point the metrics follow).
 
 How the actuators hold the arm still (their state and control at rest) and which of their
@@ -61,14 +63,60 @@ def arm_dofs(model: mujoco.MjModel) -> np.ndarray:
     return np.array([model.joint(j).dofadr[0] for j in arm_joints(model)], dtype=int)
 
 
+#: the custom fields where a model without a payload weld names the payload's grip: the
+#: flange body's name (text) and the payload's pose in the flange frame (numeric: pos (m),
+#: quat), what the weld's body1 and relpose say in a model that has it
+FLANGE_TEXT = "payload_flange"
+GRIP_NUMERIC = "payload_grip"
+
+
+def model_text(model: mujoco.MjModel, name: str) -> str | None:
+    """A custom text field's value (None if the model has no text of that name)."""
+    for i in range(model.ntext):
+        if model.names[int(model.name_textadr[i]) :].split(b"\0", 1)[0].decode() == name:
+            adr, size = int(model.text_adr[i]), int(model.text_size[i])
+            return bytes(model.text_data[adr : adr + size]).split(b"\0", 1)[0].decode()
+    return None
+
+
+def payload_weld(model: mujoco.MjModel) -> int | None:
+    """Id of the payload's weld equality; None in a model compiled without a free payload
+    (`rimp_arm.plants.lean`), whose payload is held on the flange for the whole run."""
+    try:
+        return model.equality("payload_weld").id
+    except KeyError:
+        return None
+
+
+def payload_grip(model: mujoco.MjModel) -> tuple[int, np.ndarray, np.ndarray]:
+    """(flange body id, payload centre (m), payload quaternion) in the flange frame: the
+    weld's body1 and compiled relpose, or a lean model's custom fields that hold them."""
+    weld = payload_weld(model)
+    if weld is not None:
+        pose = model.eq_data[weld]
+        return int(model.eq_obj1id[weld]), np.array(pose[3:6]), np.array(pose[6:10])
+    flange = model_text(model, FLANGE_TEXT)
+    if flange is None:
+        raise ValueError("the arm model has neither a payload weld nor a payload grip")
+    pose = model.numeric(GRIP_NUMERIC).data
+    return model.body(flange).id, np.array(pose[0:3]), np.array(pose[3:7])
+
+
 def flange_body(model: mujoco.MjModel) -> int:
     """Id of the body the payload is welded to (the weld's body1)."""
-    return int(model.eq_obj1id[model.equality("payload_weld").id])
+    return payload_grip(model)[0]
 
 
 def payload_offset(model: mujoco.MjModel) -> np.ndarray:
     """The welded payload's centre in the flange frame (m): the weld's compiled relpose."""
-    return np.array(model.eq_data[model.equality("payload_weld").id, 3:6])
+    return payload_grip(model)[1]
+
+
+def payload_on_flange(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+    """Whether the flange carries the payload: its weld is active, or it has no weld (a
+    lean model's payload is held for the whole run)."""
+    weld = payload_weld(model)
+    return True if weld is None else bool(data.eq_active[weld])
 
 
 def static_actuator_forces(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -87,13 +135,17 @@ def static_actuator_forces(model: mujoco.MjModel, data: mujoco.MjData) -> np.nda
     data.qvel[:] = qvel
     dofs = arm_dofs(model)
     bias_arm = bias[dofs].copy()
-    weld = model.equality("payload_weld").id
-    if data.eq_active[weld]:
+    if payload_on_flange(model, data):
         # the weld carries the payload's weight: it acts through the flange's Jacobian at
         # the payload's centre of mass (the constraint-free equivalent of the weld force)
         pid = model.body("payload").id
+        f, offset, _ = payload_grip(model)
+        if payload_weld(model) is None:  # where the free body would be, on the flange
+            point = data.xpos[f] + data.xmat[f].reshape(3, 3) @ offset
+        else:
+            point = data.xipos[pid]
         jac = np.zeros((3, model.nv))
-        mujoco.mj_jac(model, data, jac, None, data.xipos[pid], flange_body(model))
+        mujoco.mj_jac(model, data, jac, None, point, f)
         bias_arm += jac[:, dofs].T @ (-model.body_mass[pid] * model.opt.gravity)
     return np.linalg.solve(moment[:, dofs].T, bias_arm)
 
@@ -170,8 +222,8 @@ def set_arm_pose(
         data.joint(name).qpos = q
     data.qvel[:] = 0.0
     mujoco.mj_kinematics(model, data)
-    weld = model.equality("payload_weld").id
-    if data.eq_active[weld]:
+    weld = payload_weld(model)
+    if weld is not None and data.eq_active[weld]:
         f = flange_body(model)
         pos = data.xpos[f] + data.xmat[f].reshape(3, 3) @ payload_offset(model)
         data.joint("payload_free").qpos = np.concatenate([pos, data.xquat[f]])

@@ -23,7 +23,9 @@ from rimp_arm.arm import (
     arm_joints,
     drive_for,
     flange_body,
+    payload_grip,
     payload_offset,
+    payload_weld,
     set_arm_pose,
 )
 
@@ -167,8 +169,18 @@ class Simulator:
         self._arm_q = slice(int(a[0]), int(a[0]) + len(a)) if contiguous else a
 
     def _find_payload(self, model: mujoco.MjModel) -> None:
-        """The payload, its weld to the flange and what holding it needs."""
-        self.weld = model.equality("payload_weld").id
+        """The payload, its weld to the flange and what holding it needs. A model compiled
+        without a free payload (`rimp_arm.plants.lean`) has no weld: its payload is held
+        rigidly for the whole run."""
+        #: the payload's weld (None: the model has no free payload, `free_payload`)
+        self.weld = payload_weld(model)
+        self.free_payload = self.weld is not None
+        if not self.free_payload and self.hold != "rigid":
+            raise ValueError(
+                f"hold {self.hold!r} needs the payload's free body and weld: this model was "
+                "compiled without them (a lean model, [scenario] lean = true); allowed: hold "
+                "'rigid', or a model compiled with every feature (lean = false)"
+            )
         self.payload = model.body("payload").id
         self.forearm = flange_body(model)
         p = self.payload
@@ -180,15 +192,16 @@ class Simulator:
             np.array(a[f])
             for a in (model.body_mass, model.body_ipos, model.body_iquat, model.body_inertia)
         )
-        qadr = model.joint("payload_free").qposadr[0]
-        dadr = model.joint("payload_free").dofadr[0]
-        self._payload_q, self._payload_v = slice(qadr, qadr + 7), slice(dadr, dadr + 6)
+        if self.free_payload:
+            qadr = model.joint("payload_free").qposadr[0]
+            dadr = model.joint("payload_free").dofadr[0]
+            self._payload_q, self._payload_v = slice(qadr, qadr + 7), slice(dadr, dadr + 6)
         #: per simulation: whether the payload is held ("rigid" mode), and its pose in the
         #: forearm frame while it is (position m, quaternion)
         self.held = np.zeros(self.nsim, dtype=bool)
         self._rel_pos = np.zeros((self.nsim, 3))
         self._rel_quat = np.tile([1.0, 0.0, 0.0, 0.0], (self.nsim, 1))
-        if self.hold == "rigid" and model.ngravcomp == 0:
+        if self.free_payload and self.hold == "rigid" and model.ngravcomp == 0:
             raise ValueError(
                 "hold 'rigid' parks the held payload weightless (body_gravcomp): the model "
                 "needs a body with gravcomp for MuJoCo to evaluate it (rimp_arm.model gives "
@@ -279,7 +292,17 @@ class Simulator:
 
     def weld_active(self) -> np.ndarray:
         """Whether each simulation holds its payload (by the weld, or rigidly)."""
+        if not self.free_payload:
+            return self.held.copy()
         return self.held | (self.batch.bind("eq_active")[:, self.weld] != 0)
+
+    def _need_free_payload(self, what: str) -> None:
+        if not self.free_payload:
+            raise ValueError(
+                f"{what} needs the payload's free body: this model was compiled without it "
+                "(a lean model of a run without payload events, [scenario] lean = true); "
+                "allowed: a model compiled with every feature (lean = false)"
+            )
 
     # --- holding the payload rigidly -------------------------------------------------
 
@@ -288,7 +311,8 @@ class Simulator:
         payload's at its grip pose (no set_const)."""
         mass, ipos = self.batch.expand("body_mass"), self.batch.expand("body_ipos")
         iquat, inertia = self.batch.expand("body_iquat"), self.batch.expand("body_inertia")
-        gravcomp = self.batch.expand("body_gravcomp")
+        # a free payload parked while held is weightless; a lean model's is never simulated
+        gravcomp = self.batch.expand("body_gravcomp") if self.free_payload else None
         self._per_sim_model = True
         f, p = self.forearm, self.payload
         done: dict[tuple, tuple] = {}  # simulations with the same payload and grip: one sum
@@ -302,7 +326,8 @@ class Simulator:
                     )
                 done[key] = combined_inertial(parts)
             mass[i, f], ipos[i, f], iquat[i, f], inertia[i, f] = done[key]
-            gravcomp[i, p] = 1.0 if self.held[i] else 0.0
+            if gravcomp is not None:
+                gravcomp[i, p] = 1.0 if self.held[i] else 0.0
 
     def _hold(self, ids: np.ndarray, rel_pos: np.ndarray, rel_quat: np.ndarray) -> None:
         """Hold the payload of simulations ids (at rest, at reset) rigidly at (rel_pos,
@@ -311,6 +336,8 @@ class Simulator:
         self._rel_pos[ids], self._rel_quat[ids] = rel_pos, rel_quat
         self._set_forearm(ids)
         self.batch.set_const(ids)
+        if not self.free_payload:
+            return
         qpos, qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
         qpos[np.ix_(ids, np.arange(7) + self._payload_q.start)] = (*PARK_M, 1.0, 0.0, 0.0, 0.0)
         qvel[np.ix_(ids, np.arange(6) + self._payload_v.start)] = 0.0
@@ -378,8 +405,11 @@ class Simulator:
             self.held[:] = False
             self._set_forearm(was)
             self.batch.set_const(was)
-        if self.batch.expanded("eq_data") is not None:  # a pick-up's grip: the weld's again
+        if self.free_payload and self.batch.expanded("eq_data") is not None:
+            # a pick-up's grip: the weld's again
             self.batch.expand("eq_data")[:, self.weld] = self.model.eq_data[self.weld]
+        if payload_at is not None:
+            self._need_free_payload("a released payload at reset (payload_at)")
         if params is not None:
             self.set_payload_mass(params.payload_mass)
             for p, v in params.drive.items():
@@ -408,8 +438,8 @@ class Simulator:
             self.payload_drop()
         self.batch.bind("qvel")[:] = 0.0
         if payload_at is None and self.hold == "rigid":
-            relpose = self.model.eq_data[self.weld]  # the weld's pose: the flange
-            self._hold(np.arange(self.nsim), relpose[3:6], relpose[6:10])
+            _, rel_pos, rel_quat = payload_grip(self.model)  # the weld's pose: the flange
+            self._hold(np.arange(self.nsim), rel_pos, rel_quat)
         self.batch.forward()
         self.step_count = 0
         self.problems = []
@@ -429,6 +459,8 @@ class Simulator:
         held there."""
         ids = np.asarray(ids, dtype=int)
         model, b = self.model, self.batch
+        if payload_at is not None:
+            self._need_free_payload("a released payload at reset (payload_at)")
         b.reset(ids, keyframe=model.key("home").id)
         self._reset_fields(ids, values)
         self._reset_states(ids, arm_qpos, payload_at)
@@ -436,8 +468,8 @@ class Simulator:
             self.payload_drop(ids)
         b.bind("qvel")[ids] = 0.0
         if payload_at is None and self.hold == "rigid":
-            relpose = model.eq_data[self.weld]  # the weld's pose: the flange
-            self._hold(ids, relpose[3:6], relpose[6:10])
+            _, rel_pos, rel_quat = payload_grip(model)  # the weld's pose: the flange
+            self._hold(ids, rel_pos, rel_quat)
         b.forward(ids)
         done = set(ids.tolist())
         for i in done:
@@ -454,7 +486,7 @@ class Simulator:
             self._set_forearm(was)
         if b.expanded("body_gravcomp") is not None:  # the compiled value, as a fresh reset
             b.expand("body_gravcomp")[ids, p] = model.body_gravcomp[p]
-        if b.expanded("eq_data") is not None:  # a pick-up's grip: the weld's again
+        if self.free_payload and b.expanded("eq_data") is not None:  # a pick-up's grip again
             b.expand("eq_data")[ids, self.weld] = model.eq_data[self.weld]
         given = np.array([bool(v) for v in values])
         if given.any() or b.expanded("body_mass") is not None:
@@ -569,6 +601,7 @@ class Simulator:
     def payload_drop(self, ids: Sequence[int] | None = None) -> None:
         """Release the payload: the weld deactivates (or the rigid hold ends) and the
         payload falls."""
+        self._need_free_payload("a payload drop")
         sel = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=int)
         if self.held[sel].any():
             self._release(sel[self.held[sel]])
@@ -583,6 +616,7 @@ class Simulator:
         welded payload's centre, `payload_offset` in the forearm frame); returns the
         simulations where it was too far (the grip is refused there, and noted in
         `problems`)."""
+        self._need_free_payload("a payload pick-up")
         sel = np.arange(self.nsim) if ids is None else np.asarray(ids)
         eq_data = self.batch.expand("eq_data")
         fore = self.forearm

@@ -136,6 +136,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         # the only random choice of a run: the excitation of `rimp-arm identify`
         "seed": Key(_int(0, 2**63 - 1), "an integer >= 0", 0),
         "nsim": Key(_int(1, 100_000), "an integer in 1..100000", 1),
+        # a model compiled for the run (rimp_arm.plants.lean): the same trajectories
+        "lean": Key(
+            lambda v: isinstance(v, bool),
+            "true (compile only the features the run uses: the same run, cheaper) or false "
+            "(every feature, to check that)",
+            True,
+        ),
     },
     "plant": {
         # the keys of every arm; a plant adds its own (Plant.keys: the hydraulic arms' supply

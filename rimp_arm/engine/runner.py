@@ -72,7 +72,7 @@ def setup(
         )
     plant = get_plant(scn["scenario"]["model"])
     try:
-        model = plant.load_model(scn["plant"])
+        model = plant.load_model(scn["plant"], plant.features(scn, Simulator.hold_mode))
     except ValueError as exc:  # a [plant] value the model cannot take
         raise ScenarioError(f"{scn.path}: [plant]: {exc}") from None
     nsim = len(scenarios)

@@ -34,7 +34,7 @@ class BatchedEpisodes:
         scn, plant = env.scn, env.plant
         self.scn, self.plant, self.preview = scn, plant, env.preview
         try:
-            model = plant.load_model(scn["plant"])
+            model = plant.load_model(scn["plant"], plant.features(scn, Simulator.hold_mode))
         except ValueError as exc:
             raise ScenarioError(f"{scn.path}: [plant]: {exc}") from None
         if nthread is None:

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rimp_arm.errors import ScenarioError
+from rimp_arm.plants.lean import FULL, Features
 
 if TYPE_CHECKING:
     import mujoco
@@ -126,6 +127,15 @@ class Plant:
     group_titles: ClassVar[Mapping[str, str]] = {}
     #: the channel group shown beside the errors (Rerun) and in the PNG's third row
     plot_group: ClassVar[str] = ""
+    #: whether `build` takes `features` (`rimp_arm.plants.lean`): runs then compile only
+    #: what they use ([scenario] lean); a plant without it always compiles everything
+    supports_lean: ClassVar[bool] = False
+    #: the integrator of lean runs: one that gives the model file's trajectories bit for
+    #: bit with less work (tests/test_lean.py holds every bundled scenario to it); None:
+    #: the file's
+    lean_integrator: ClassVar[str | None] = None
+    #: event types that release or grip the payload: a run with one needs its free body
+    free_payload_events: ClassVar[tuple[str, ...]] = tuple(PAYLOAD_EVENTS)
 
     @classmethod
     def check(cls, data: Mapping[str, Any], where: str) -> None:
@@ -146,9 +156,32 @@ class Plant:
         (`rimp_arm.dynamics.ArmDynamics`); qpos is the arm's joints only."""
         raise NotImplementedError(f"the {self.name!r} plant has no rigid-body model")
 
-    def load_model(self, plant: Mapping[str, Any]) -> mujoco.MjModel:
-        """Compile the model for a scenario's validated [plant] table."""
-        return self.build(payload_mass=plant.get("payload_mass"))
+    def features(self, data: Mapping[str, Any], hold: str = "rigid") -> Features:
+        """What the model of a run of the validated scenario `data` carries: every feature
+        with [scenario] lean = false (or a plant that does not support lean models); else
+        the payload's free body, weld and all-pairs contacts only for a run that can
+        release or grip its payload (a payload_drop or payload_pickup event, a payload
+        that starts released, or the weld hold `hold`), and the plant's lean integrator.
+
+        A run with a free payload compiles every feature: Euler instead of implicitfast
+        changes its runs once the payload's weld or contacts act (fingerprints of
+        payload_pickup, electric_payload_drop), and MuJoCo's broadphase orders the contacts
+        of a free body that explicit pairs would have to reproduce."""
+        if not self.supports_lean or not data["scenario"]["lean"]:
+            return FULL
+        free = (
+            hold != "rigid"
+            or not data["plant"]["payload_attached"]
+            or any(ev["type"] in self.free_payload_events for ev in data["events"])
+        )
+        if free:  # contacts and the weld on a free body: the file's integrator (below)
+            return FULL
+        return Features(free_payload=False, contacts="pairs", integrator=self.lean_integrator)
+
+    def load_model(self, plant: Mapping[str, Any], features: Features = FULL) -> mujoco.MjModel:
+        """Compile the model for a scenario's validated [plant] table, with `features`."""
+        extra = {} if features.full else {"features": features}
+        return self.build(payload_mass=plant.get("payload_mass"), **extra)
 
     def reset(
         self,

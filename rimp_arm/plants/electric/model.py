@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from rimp_arm.arm import MODELS_DIR, PARKED_GRAVCOMP, fill_home_keyframe, positive
+from rimp_arm.plants.lean import FULL, Features, lean_spec
 
 #: the electric d-c motor arm (PUMA 560 joints 1-3 data, models/electric_arm/README.md)
 ELECTRIC_SCENE_XML = MODELS_DIR / "electric_arm" / "scene.xml"
@@ -99,18 +100,24 @@ def rigid_payload_model(
     return spec.compile()
 
 
-def load_model(variant: str = "electric", *, payload_mass: float | None = None) -> mujoco.MjModel:
+def load_model(
+    variant: str = "electric", *, payload_mass: float | None = None, features: Features = FULL
+) -> mujoco.MjModel:
     """Compile an electric arm (one of ELECTRIC_VARIANTS); payload_mass (kg), default
-    ELECTRIC_PAYLOAD_MASS_KG. Keyframe `home` holds the arm at HOME_QPOS."""
+    ELECTRIC_PAYLOAD_MASS_KG; features: what the model carries (`rimp_arm.plants.lean`,
+    default everything). Keyframe `home` holds the arm at HOME_QPOS."""
     if variant not in ELECTRIC_VARIANTS:
         raise ValueError(f"variant {variant!r}: allowed: {', '.join(ELECTRIC_VARIANTS)}")
     payload_mass = positive("payload_mass (kg)", payload_mass)
-    return copy.copy(_compiled(variant, payload_mass))
+    return copy.copy(_compiled(variant, payload_mass, features))
 
 
 @functools.lru_cache(maxsize=32)
-def _compiled(variant: str, payload_mass: float | None) -> mujoco.MjModel:
+def _compiled(
+    variant: str, payload_mass: float | None, features: Features = FULL
+) -> mujoco.MjModel:
     frictionless = variant == "electric_frictionless"
-    model = compose_electric(payload_mass=payload_mass, frictionless=frictionless).compile()
+    spec = compose_electric(payload_mass=payload_mass, frictionless=frictionless)
+    model = (spec if features.full else lean_spec(spec, features)).compile()
     fill_home_keyframe(model, HOME_QPOS)
     return model

@@ -35,6 +35,10 @@ class ElectricArm(Plant):
     force_doc = "mjData.actuator_force (motor torque at the motor shaft, N m)"
     joint_states_schema = "rimp.ElectricJointStates"
     torque_driven = True
+    supports_lean = True
+    # the motors' implicit damping terms vanish from the trajectories at the 1 ms step as
+    # measured (tests/test_lean.py): Euler steps them as implicitfast does, with less work
+    lean_integrator = "euler"
 
     @classmethod
     def check(cls, data: Mapping[str, Any], where: str) -> None:

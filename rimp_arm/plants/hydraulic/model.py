@@ -16,6 +16,7 @@ from dm_control import mjcf
 from rimp_arm._plugin import PLUGIN_NAME, load_plugin
 from rimp_arm.arm import MODELS_DIR, PARKED_GRAVCOMP, fill_home_keyframe, positive
 from rimp_arm.plants.hydraulic.valves import plugin_keys
+from rimp_arm.plants.lean import FULL, Features, lean_spec
 
 SCENE_XML = MODELS_DIR / "rimp1000" / "scene.xml"
 #: the hydraulic arms: the paper's RIMP-1000 (the default) and the soft arm sized for a
@@ -258,11 +259,13 @@ def load_model(
     supply_pressure: float | None = None,
     payload_mass: float | None = None,
     sizing: Sizing | dict | None = None,
+    features: Features = FULL,
 ) -> mujoco.MjModel:
     """Compile a hydraulic arm (one of HYDRAULIC_SCENES) with the plugin loaded.
 
     Args:
       sizing: actuator sizing relative to the model file (`Sizing`, or a dict of its keys).
+      features: what the model carries (`rimp_arm.plants.lean`; default everything).
       supply_pressure: nominal supply pressure p_s of every valve (Pa); default from the MJCF.
       payload_mass: payload mass (kg); default PAYLOAD_MASS_KG.
 
@@ -277,7 +280,7 @@ def load_model(
     sizing = Sizing.of(sizing)
     # a copy of the model compiled once per process for these arguments (repeated runs,
     # reproduce and sweeps do not recompile); the caller may change its copy freely
-    return copy.copy(_compiled(variant, supply_pressure, payload_mass, sizing))
+    return copy.copy(_compiled(variant, supply_pressure, payload_mass, sizing, features))
 
 
 @functools.lru_cache(maxsize=32)
@@ -286,11 +289,16 @@ def _compiled(
     supply_pressure: float | None,
     payload_mass: float | None,
     sizing: Sizing | None = None,
+    features: Features = FULL,
 ) -> mujoco.MjModel:
     load_plugin()
     root = compose(
         variant, supply_pressure=supply_pressure, payload_mass=payload_mass, sizing=sizing
     )
-    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
+    xml, assets = root.to_xml_string(), root.get_assets()
+    if features.full:
+        model = mujoco.MjModel.from_xml_string(xml, assets=assets)
+    else:
+        model = lean_spec(mujoco.MjSpec.from_string(xml, assets=assets), features).compile()
     fill_home_keyframe(model, HOME_QPOS)
     return model

@@ -33,6 +33,7 @@ from rimp_arm.plants.hydraulic.model import (
     load_model,
 )
 from rimp_arm.plants.hydraulic.valves import valve_params
+from rimp_arm.plants.lean import FULL, Features
 from rimp_arm.sim import Simulator
 
 
@@ -132,6 +133,10 @@ class HydraulicArm(Plant):
     group_titles = {"pressures": "chamber pressures", "valve": "valve current, spool"}
     plot_group = "pressures"
     payload: ClassVar[PayloadLimits] = PAYLOAD
+    supports_lean = True
+    # the plugin gives no velocity derivatives and the joints' damping is the only one:
+    # Euler (implicit in joint damping) steps as implicitfast does, with less work
+    lean_integrator = "euler"
 
     @classmethod
     def check(cls, data: Mapping[str, Any], where: str) -> None:
@@ -160,12 +165,13 @@ class HydraulicArm(Plant):
     def build(self, **kwargs: Any):
         return load_model(self.name, **kwargs)
 
-    def load_model(self, plant: Mapping[str, Any]):
+    def load_model(self, plant: Mapping[str, Any], features: Features = FULL):
         return load_model(
             self.name,
             supply_pressure=plant.get("supply_pressure"),
             payload_mass=plant.get("payload_mass"),
             sizing=sizing_of(plant),
+            features=features,
         )
 
     def nominal(self, plant: Mapping[str, Any]) -> dict[str, list[float]]:
