@@ -82,10 +82,9 @@ def model_text(model: mujoco.MjModel, name: str) -> str | None:
 def payload_weld(model: mujoco.MjModel) -> int | None:
     """Id of the payload's weld equality; None in a model compiled without a free payload
     (`rimp_arm.plants.lean`), whose payload is held on the flange for the whole run."""
-    try:
-        return model.equality("payload_weld").id
-    except KeyError:
-        return None
+    # by id, not model.equality(name): a lookup that fails raises, at ~0.1 ms a call
+    weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "payload_weld")
+    return None if weld < 0 else weld
 
 
 def payload_grip(model: mujoco.MjModel) -> tuple[int, np.ndarray, np.ndarray]:

@@ -424,7 +424,7 @@ class Simulator:
             values = {p: v[i] for p, v in live.items()}
             key = (float(masses[i]), *(float(x) for v in values.values() for x in v))
             if key not in cache:
-                model = self.batch.get_model(i) if self._per_sim_model else self.model
+                model = self._sim_model(i)
                 d = self._scratch
                 mujoco.mj_resetDataKeyframe(model, d, model.key("home").id)
                 if payload_at is not None:
@@ -523,7 +523,7 @@ class Simulator:
             drive_values = {param: v[i] for param, v in live.items()}
             key = (float(masses[i]), *(float(x) for v in drive_values.values() for x in v))
             if key not in cache:
-                m = b.get_model(int(i)) if self._per_sim_model else model
+                m = self._sim_model(int(i))
                 d = self._scratch
                 mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
                 if payload_at is not None:
@@ -536,6 +536,11 @@ class Simulator:
                     raise HoldError(int(i), exc) from None
                 cache[key] = (d.qpos.copy(), d.act.copy(), self.drive.holding_ctrl(m, d))
             qpos[i], act[i], ctrl[i] = cache[key]
+
+    def _sim_model(self, i: int) -> mujoco.MjModel:
+        """Simulation i's model for the hold computation (the batch's own where none
+        differs)."""
+        return self.batch.get_model(i) if self._per_sim_model else self.model
 
     def arm_qpos(self) -> np.ndarray:
         """Joint positions (rad), (nsim, njoint)."""

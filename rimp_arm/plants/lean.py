@@ -15,12 +15,12 @@ says what a model keeps; `lean_spec` removes the rest from a composed MjSpec:
   `payload_grip` (numeric: pos (m), quat), where `rimp_arm.arm` finds them;
 - `contacts="pairs"`: every geom pair MuJoCo's filter lets collide becomes an explicit
   `<pair>` with the parameters MuJoCo would mix for it (`mj_contactParam`), and the geoms'
-  contype/conaffinity are cleared, so no broadphase runs (`pairs` is the filter, with the
-  same contacts);
+  contype/conaffinity are cleared: the same contacts, with no candidate pairs for the
+  broadphase to sort (it still runs, ~0.3 us a step, while contacts are enabled);
 - `integrator`: the one the run is stepped with.
 
-Measured per step on the default arm (benchmarks/bench_lean.py): 0.5-0.6x the full model,
-with the same trajectories bit for bit (tests/test_lean.py, every bundled scenario).
+Measured per step on the default arm (benchmarks/bench_lean.py, CPU time): 0.6x the full
+model, with the same trajectories bit for bit (tests/test_lean.py, every bundled scenario).
 """
 
 from __future__ import annotations
