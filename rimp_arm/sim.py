@@ -514,7 +514,7 @@ class Simulator:
     ) -> None:
         """Simulations ids at rest at arm_qpos, held by their drive: qpos, act and ctrl,
         solved once per payload mass and drive parameters (HoldError if not possible)."""
-        model, b = self.model, self.batch
+        b = self.batch
         masses = self.payload_mass()
         live = {param: self.drive_param(param) for param in self.drive.params}
         qpos, act, ctrl = b.bind("qpos"), b.bind("act"), b.bind("ctrl")
