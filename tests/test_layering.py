@@ -33,7 +33,10 @@ def test_controllers_import_no_mujoco_or_loggers():
 
 
 def test_simulator_imports_no_loggers():
-    assert not _bad(_imports(Path(sim.__file__)), LOGGERS)
+    parts = sorted(Path(sim.__file__).parent.glob("*.py"))  # the Simulator's parts
+    assert {p.stem for p in parts} >= {"__init__", "simulator", "payload", "drive", "records"}
+    for f in parts:
+        assert not _bad(_imports(f), LOGGERS), f
     assert not _bad(_imports(Path(rimp_arm.model.__file__)), LOGGERS)
 
 
