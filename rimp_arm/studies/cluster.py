@@ -99,9 +99,23 @@ def unguarded_script() -> str | None:
     return None if guarded else path
 
 
+def _worker_environ() -> dict:
+    """Dask's environment for the workers its nannies spawn, less MALLOC_TRIM_THRESHOLD_:
+    a fixed trim threshold turns off glibc's dynamic mmap threshold, and the many small
+    numpy arrays of a chunk's interval loop then go to mmap and back (a chunk of 50 x 12 s
+    painting_line: 5.1 s with it, 4.3 s without). A nanny reads this when it is made, so
+    a worker it restarts gets the same."""
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return {"distributed.nanny.pre-spawn-environ": environ}
+
+
 def connect(scheduler: str | None, workers: int | None):
     """(client, cluster or None): an existing scheduler, or a LocalCluster of processes,
     one single-threaded worker per core, on the loopback interface."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -148,7 +162,7 @@ def connect(scheduler: str | None, workers: int | None):
             "scheduler_kwargs": {"dashboard_address": "127.0.0.1:0"},
         }
     )
-    with IgnoreSigint():
+    with IgnoreSigint(), dask.config.set(_worker_environ()):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, dashboard_address=None, **where)
     return Client(cluster), cluster
 
