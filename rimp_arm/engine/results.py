@@ -184,8 +184,12 @@ class Metrics:
         self.t[k] = step * self.ctx.sim.timestep
         self.ref[:, k] = self.r_grid[step]
         self.psi[:, k] = psi
+        internals = self.internals
         for name, v in state.items():
-            self.internals.setdefault(name, np.empty_like(self.ref))[:, k] = v
+            store = internals.get(name)
+            if store is None:  # made once (setdefault would allocate it at every sample)
+                store = internals[name] = np.empty_like(self.ref)
+            store[:, k] = v
         self.k = k + 1
         self._check(k, check_warnings=k % self._warn_every == 0, step=step)
         self.valid_k[self.alive] = k + 1
@@ -212,6 +216,11 @@ class Metrics:
         the end), or an error beyond 1/8 joint revolution (tracking lost; the sample is)."""
         sim, t = self.ctx.sim, self.t[k]
         psi = self.psi[:, k]
+        # the common case first: no error, no warning check due, every reading within the
+        # bound (a NaN or inf compares False, and goes the whole way below)
+        if not sim.errors and not check_warnings:
+            if (np.abs(self.ref[:, k] - psi) / self.lsb <= self.lost_bound).all():
+                return
         bad = ~np.isfinite(psi).all(axis=1)
         why = {int(i): "a non-finite encoder reading" for i in np.flatnonzero(bad)}
         for i, msg in sim.errors.items():
