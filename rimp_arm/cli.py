@@ -273,6 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
     from rimp_arm.studies.tune import add_parsers as _tune
 
     _tune(sub)
+    from rimp_arm.studies.claims.command import add_parsers as _judge
+
+    _judge(sub)
     return p
 
 

@@ -205,7 +205,7 @@ def test_slotine_li_painting_estimates_the_rated_payload():
 
 
 def _seraji_gains(res) -> np.ndarray:
-    from controllers.adaptive_baselines import SERAJI_GAINS
+    from rimp_arm.controllers.adaptive_baselines import SERAJI_GAINS
 
     return np.stack([res.internals[g][0] for g in SERAJI_GAINS], -1)  # (K, 3, 6)
 
@@ -229,7 +229,7 @@ def test_seraji_tracks_with_bounded_gains(scenario, pd_mm):
     assert np.all(g[..., 1] > 0) and np.all(g[..., 1] < 3 * kp0)
     assert np.all(g[..., 2] > 0) and np.all(g[..., 2] < 3 * kv0)
     assert np.abs(g[..., 0]).max() < 2.0
-    from controllers.mrac import J_NOMINAL
+    from rimp_arm.controllers.mrac import J_NOMINAL
 
     assert np.abs(g[..., 5]).max() < 10 * max(J_NOMINAL)
 

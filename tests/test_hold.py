@@ -89,8 +89,8 @@ def test_rigid_hold_without_friction(monkeypatch):
 
     load = ElectricArm.load_model
 
-    def frictionless(self, plant):
-        m = load(self, plant)
+    def frictionless(self, plant, *features):
+        m = load(self, plant, *features)
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
         return m
 

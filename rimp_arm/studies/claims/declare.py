@@ -1,0 +1,716 @@
+"""A claim as data: what it says, about which law and scenario, the statistic and its
+threshold, the family of held-out conditions and the negative control; read from TOML
+(`parse_claims`) and checked against the engine before any run.
+
+The paper's section-4 claims are statements about families of runs: "several simulations",
+"the parameters of the model were significantly changed during simulations (e.g. oil
+pressure was suddenly decreased by 20%)", and the errors at sampling times "very rarely
+exceeded one bit error" (Malinowski, section 4, case (i), eqs. (22)-(23); case (ii),
+eqs. (23)-(24)). A declaration makes each of those words a key: the family of conditions
+(`[claim.family]`), the statistic and its threshold (`statistic`, `at_least`/`at_most`),
+and "very rarely" as a declared share of the family (`family_share`, default 0.9).
+
+A claims file holds one or more `[[claim]]` tables::
+
+    [[claim]]
+    name = "fixed gain keeps 1 LSB after the drop"
+    law = "fixed_p"                 # a registered controller (`rimp-arm list`)
+    scenario = "pressure_drop"      # bundled name, or a .toml path (relative: to this file)
+    statistic = "within_1lsb"       # a per-joint metric of the engine, every joint judged
+    window = "after_settle"         # (the default) | run | before_event | after_event
+    event = 0                       # the event of the before/after windows
+    at_least = 0.99                 # or at_most = x: the threshold
+    conditions = 16                 # held-out conditions drawn from [claim.family]
+    family_share = 0.9              # the share of conditions that must pass ("very rarely")
+    seed = 0                        # of the draws and the bootstrap (recorded)
+    overrides = { "scenario.duration" = 8.0 }   # --set keys fixed in every run
+    quote = "..."                   # the paper's words; source = "section 4 (i), eq. (23)"
+    kind = "paper"                  # paper (a claim of the paper) | observation (ours)
+    [claim.family]                  # --set key = [lo, hi], drawn uniformly
+    "plant.payload_mass" = [0.0, 40.0]
+    "events.0.scale" = [0.75, 0.85]
+    [claim.control]                 # the negative control: the claim must FAIL under it
+    law = "classical_p"             # the law replaced, and/or --set keys
+
+Every refusal is a ScenarioError naming the file, the claim, the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from rimp_arm.errors import ScenarioError
+
+#: the windows a statistic is judged over: every sampling instant, those after
+#: [metrics].settle, or the [metrics].window seconds before / after an event
+WINDOWS = ("run", "after_settle", "before_event", "after_event")
+#: the engine's per-joint metrics (`engine.results.JOINT_METRICS`) a claim may judge, and
+#: the windows the engine computes each over (`_after_settle` metrics; the event windows'
+#: `_window_stats`). Nothing else: the judge invents no metric the engine does not compute.
+STATISTIC_WINDOWS: dict[str, tuple[str, ...]] = {
+    "within_1lsb": WINDOWS,
+    "max_abs_error_lsb": WINDOWS,
+    "rms_error_lsb": ("run", "before_event", "after_event"),
+    "rms_error_rad": ("run",),
+    "rms_error_continuous_lsb": ("run",),
+    "rms_current": ("run",),
+    "saturation_fraction": ("run",),
+    "rms_model_error_lsb": ("run",),
+}
+#: the engine's own names of the after-settle figures, read as (statistic, window)
+ENGINE_ALIASES = {
+    "within_1lsb_after_settle": ("within_1lsb", "after_settle"),
+    "max_abs_error_lsb_after_settle": ("max_abs_error_lsb", "after_settle"),
+}
+#: the keys of a [[claim]] table
+CLAIM_KEYS = (
+    "name", "law", "scenario", "statistic", "window", "event", "at_least", "at_most",
+    "conditions", "family_share", "seed", "overrides", "family", "control", "quote", "source",
+    "kind",
+)  # fmt: skip
+KINDS = ("paper", "observation")
+#: how many held-out conditions when `conditions` is not given (issue 28: at least 32)
+DEFAULT_CONDITIONS = 32
+DEFAULT_FAMILY_SHARE = 0.9
+#: the most held-out conditions a claim may draw (each is checked before any run, about
+#: 1 ms per condition)
+MAX_CONDITIONS = 10_000
+#: keys the judge sets itself, or that have a key of their own in a claim
+_NOT_SET = {
+    "controller.name": "the law is the claim's `law` (the control's: [claim.control].law)",
+    "scenario.nsim": "the judge runs one simulation per condition",
+}
+#: drawn keys that must lie on the physics grid (rounded to it, as sweeps do)
+_TIME_KEY = re.compile(r"^events\.\d+\.t$")
+
+
+def _num(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def _shown(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """The claim's threshold on its statistic: `at_least` (the statistic must be >= value)
+    or `at_most` (<= value), in the statistic's own unit (a share in [0, 1], LSB, rad)."""
+
+    op: Literal["at_least", "at_most"]
+    value: float
+
+
+@dataclass(frozen=True)
+class Statistic:
+    """A per-joint metric of the engine over a window, judged on every joint: the joint
+    least favourable to the claim decides (the smallest value for `at_least`, the largest
+    for `at_most`)."""
+
+    metric: str  # a key of STATISTIC_WINDOWS (an engine per-joint metric)
+    window: str = "run"  # one of WINDOWS
+    event: int = 0  # the event of before_event / after_event (its index in the file)
+
+    def engine_key(self) -> str:
+        """Where the engine's metrics dict holds it, e.g. joints.<joint>.within_1lsb or
+        events.0.after.within_1lsb (one value per joint)."""
+        if self.window == "run":
+            return f"joints.<joint>.{self.metric}"
+        if self.window == "after_settle":
+            return f"joints.<joint>.{self.metric}_after_settle"
+        when = self.window.removesuffix("_event")
+        return f"events.{self.event}.{when}.{self.metric}"
+
+    def describe(self) -> str:
+        where = {
+            "run": "every sampling instant of the run",
+            "after_settle": "the sampling instants after [metrics].settle",
+            "before_event": f"the [metrics].window s before event {self.event}",
+            "after_event": f"the [metrics].window s after event {self.event}",
+        }[self.window]
+        return f"{self.metric} over {where} (`{self.engine_key()}`)"
+
+
+@dataclass(frozen=True)
+class Factor:
+    """A --set key of the family drawn uniformly in [lo, hi] (integers in lo..hi for an
+    integer key such as plant.encoder_bits); note says how the bounds were read."""
+
+    key: str
+    lo: float
+    hi: float
+    integer: bool = False
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Family:
+    """The held-out conditions: `conditions` draws of the factors from one numpy PCG64
+    stream seeded with `seed`, key by key in the order declared (so the first n of the
+    draws are the same whatever n: `--quick` judges a subset of the full family)."""
+
+    factors: tuple[Factor, ...] = ()
+    conditions: int = DEFAULT_CONDITIONS
+    seed: int = 0
+
+    def draw(self, n: int | None = None, timestep: float | None = None) -> dict[str, list]:
+        """{key: n values}: the first n of the `conditions` draws; drawn event times are
+        rounded to `timestep` (s), the physics grid. Without factors: {} (the family is n
+        runs of the nominal condition, all alike: runs are deterministic)."""
+        n = self.conditions if n is None else n
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(1)[0])
+        out: dict[str, list] = {}
+        for f in self.factors:
+            if f.integer:
+                vals: list = [
+                    int(x) for x in rng.integers(int(f.lo), int(f.hi) + 1, self.conditions)
+                ]
+            else:
+                vals = [float(x) for x in rng.uniform(f.lo, f.hi, self.conditions)]
+                if timestep and _TIME_KEY.match(f.key):
+                    vals = [round(round(v / timestep) * timestep, 9) for v in vals]
+            out[f.key] = vals[:n]
+        return out
+
+
+@dataclass(frozen=True)
+class Control:
+    """The negative control: the claim judged again with the law replaced (`law`) and/or
+    --set keys changed (`overrides`); the judge must find the claim FAILS under it."""
+
+    law: str | None = None
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One declared claim (see the module's docstring for the file layout). scenario is
+    what the runs load: a bundled name, or the path of the file resolved against the
+    claims file's folder."""
+
+    name: str
+    law: str
+    scenario: str
+    statistic: Statistic
+    threshold: Threshold
+    family: Family
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    control: Control | None = None
+    family_share: float = DEFAULT_FAMILY_SHARE
+    quote: str = ""
+    source: str = ""
+    kind: str = "observation"
+    file: str = ""
+    index: int = 0
+    notes: tuple[str, ...] = ()
+
+    @property
+    def seed(self) -> int:
+        return self.family.seed
+
+    def declaration(self) -> dict[str, Any]:
+        """The claim as JSON data (what its cached result is keyed by, with the scenario
+        file's text and the versions: `key`)."""
+        return {
+            "name": self.name,
+            "law": self.law,
+            "scenario": self.scenario,
+            "statistic": {"metric": self.statistic.metric, "window": self.statistic.window}
+            | ({"event": self.statistic.event} if self.statistic.window.endswith("event") else {}),
+            "threshold": {self.threshold.op: self.threshold.value},
+            "conditions": self.family.conditions,
+            "family_share": self.family_share,
+            "seed": self.family.seed,
+            "family": {
+                f.key: [f.lo, f.hi] + (["integer"] if f.integer else [])
+                for f in self.family.factors
+            },
+            "overrides": dict(self.overrides),
+            "control": None
+            if self.control is None
+            else {"law": self.control.law, "overrides": dict(self.control.overrides)},
+            "quote": self.quote,
+            "source": self.source,
+            "kind": self.kind,
+        }
+
+    def key(self, quick: bool) -> str:
+        """A hash of everything the claim's result depends on: the declaration, the
+        scenario file's text, --quick, the versions of rimp-arm and MuJoCo, the judge's
+        layout."""
+        import mujoco
+
+        from rimp_arm._version import __version__
+        from rimp_arm.config.scenario import read_text, resolve
+
+        blob = {
+            "layout": RESULT_LAYOUT,
+            "claim": self.declaration(),
+            "scenario_text": read_text(resolve(self.scenario)),
+            "quick": quick,
+            "versions": [__version__, mujoco.__version__],
+        }
+        text = json.dumps(blob, sort_keys=True, default=repr)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def slug(self) -> str:
+        return re.sub(r"[^A-Za-z0-9]+", "-", self.name).strip("-").lower()[:48] or "claim"
+
+
+#: bump when a result's layout changes: kept results of an older layout are judged again
+RESULT_LAYOUT = 1
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _flat(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested TOML tables as dotted keys: `plant.payload_mass = 1` written unquoted is the
+    table {plant: {payload_mass: 1}}; both spellings give "plant.payload_mass"."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+class _Where:
+    """The location a message names: the file and the claim."""
+
+    def __init__(self, path: Path, index: int, name: str | None = None) -> None:
+        self.path, self.index, self.name = path, index, name
+
+    def __str__(self) -> str:
+        who = f"[[claim]] {self.index + 1}" + (f" ({self.name!r})" if self.name else "")
+        return f"{self.path}: {who}"
+
+    def error(self, key: str, allowed: str, value: Any = None, got: bool = True) -> ScenarioError:
+        tail = f", got {_shown(value)}" if got else ""
+        return ScenarioError(f"{self}: {key}: must be {allowed}{tail}")
+
+
+def read_claims_file(path: str | Path) -> list[dict[str, Any]]:
+    """The [[claim]] tables of a claims file (TOML), unchecked; ScenarioError for a file
+    that is missing, not UTF-8, not TOML, or without [[claim]] tables."""
+    p = Path(path)
+    if p.is_dir():
+        raise ScenarioError(f"{p}: is a directory; give a claims file (.toml)")
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise ScenarioError(f"{p}: no such claims file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read: {exc.strerror}") from None
+    if len(data) > 10_000_000:
+        raise ScenarioError(f"{p}: {len(data)} bytes; a claims file is at most 10 MB")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{p}: not UTF-8 text (byte {exc.start}); save it as UTF-8") from None
+    try:
+        raw = tomllib.loads(text)
+    except ValueError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    for key in raw:
+        if key != "claim":
+            raise ScenarioError(
+                f"{p}: {key}: unknown key; allowed: [[claim]] tables (one per claim)"
+            )
+    claims = raw.get("claim")
+    if not isinstance(claims, list) or not claims or not all(isinstance(c, dict) for c in claims):
+        raise ScenarioError(
+            f"{p}: no claims; allowed: one or more [[claim]] tables (name, law, scenario, "
+            "statistic, at_least or at_most, conditions, [claim.family])"
+        )
+    return claims
+
+
+def parse_claims(path: str | Path) -> list[Claim]:
+    """Read and check every claim of a claims file, against the engine too (the law is
+    registered, the scenario loads with the overrides, the family's keys may differ
+    between the simulations of a run and both bounds load): the claims, or the first
+    ScenarioError (naming the file, the claim and the key)."""
+    p = Path(path)
+    claims = [parse_claim(raw, p, i) for i, raw in enumerate(read_claims_file(p))]
+    seen: dict[str, int] = {}
+    for c in claims:
+        if c.name in seen:
+            raise ScenarioError(
+                f"{p}: [[claim]] {c.index + 1}: name: {c.name!r} is also the name of "
+                f"[[claim]] {seen[c.name] + 1}; allowed: a name of its own"
+            )
+        seen[c.name] = c.index
+    return claims
+
+
+def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
+    """One [[claim]] table checked (see `parse_claims`)."""
+    where = _Where(path, index)
+    for key in raw:
+        if key not in CLAIM_KEYS:
+            raise ScenarioError(f"{where}: {key}: unknown key; allowed: {', '.join(CLAIM_KEYS)}")
+    name = raw.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise where.error("name", "a non-empty string", name, got="name" in raw)
+    where.name = name
+    law = _law(raw, where)
+    scenario = _scenario(raw, where, path)
+    statistic = _statistic(raw, where, law)
+    threshold = _threshold(raw, where, statistic)
+    conditions = raw.get("conditions", DEFAULT_CONDITIONS)
+    if (
+        isinstance(conditions, bool)
+        or not isinstance(conditions, int)
+        or not 1 <= conditions <= MAX_CONDITIONS
+    ):
+        raise where.error(
+            "conditions", f"an integer in 1..{MAX_CONDITIONS} (held-out conditions)", conditions
+        )
+    share = raw.get("family_share", DEFAULT_FAMILY_SHARE)
+    if not _num(share) or not 0.0 < share < 1.0:
+        raise where.error(
+            "family_share",
+            "a share in (0, 1): the least share of the family's conditions the claim must "
+            "pass (a share of 1 can never be shown: the interval of a share of n of n "
+            "conditions lies below 1)",
+            share,
+        )
+    family_raw = raw.get("family", {})
+    if not isinstance(family_raw, dict):
+        raise where.error("[claim.family]", 'a table of "--set key" = [lo, hi]', family_raw)
+    family_raw = _flat(family_raw)
+    seed = _seed(raw, family_raw, where)
+    texts = {}
+    for key in ("quote", "source"):
+        texts[key] = raw.get(key, "")
+        if not isinstance(texts[key], str):
+            raise where.error(key, "a string", texts[key])
+    kind = raw.get("kind", "observation")
+    if kind not in KINDS:
+        raise where.error(
+            "kind", '"paper" (a claim of the paper) or "observation" (of the testbed)', kind
+        )
+    notes: list[str] = []
+    overrides = _overrides(raw.get("overrides", {}), "overrides", where, notes)
+    base = _load(scenario, overrides, law, where, "overrides")
+    factors = _factors(family_raw, scenario, overrides, law, base, where, notes)
+    family = Family(tuple(factors), conditions, seed)
+    control = _control(raw.get("control"), where, scenario, overrides, law, family, notes)
+    _check_draws(scenario, overrides, law, family, where, "[claim.family]")
+    _check_window(statistic, base, where)
+    return Claim(
+        name=name,
+        law=law,
+        scenario=scenario,
+        statistic=statistic,
+        threshold=threshold,
+        family=family,
+        overrides=overrides,
+        control=control,
+        family_share=float(share),
+        quote=texts["quote"],
+        source=texts["source"],
+        kind=kind,
+        file=str(path),
+        index=index,
+        notes=tuple(notes),
+    )
+
+
+def _law(raw: Mapping[str, Any], where: _Where, key: str = "law") -> str:
+    from rimp_arm.controllers import REGISTRY
+
+    law = raw.get(key)
+    if not isinstance(law, str) or law not in REGISTRY:
+        raise where.error(
+            key,
+            "a registered controller (`rimp-arm list`): " + ", ".join(REGISTRY),
+            law,
+            got=key in raw,
+        )
+    return law
+
+
+def _scenario(raw: Mapping[str, Any], where: _Where, path: Path) -> str:
+    from rimp_arm.config.scenario import bundled, resolve
+
+    scn = raw.get("scenario")
+    if not isinstance(scn, str) or not scn:
+        raise where.error(
+            "scenario", "a bundled scenario name or a .toml path", scn, got="scenario" in raw
+        )
+    if scn not in bundled():
+        p = Path(scn)
+        if not p.is_absolute() and (path.parent / p).exists():
+            scn = str(path.parent / p)  # relative to the claims file, as a user reads it
+    try:
+        resolve(scn)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: scenario: {exc}") from None
+    return scn
+
+
+def _statistic(raw: Mapping[str, Any], where: _Where, law: str) -> Statistic:
+    metric = raw.get("statistic")
+    names = [*STATISTIC_WINDOWS, *ENGINE_ALIASES]
+    if metric not in names:
+        raise where.error(
+            "statistic",
+            "a per-joint metric of the engine: " + ", ".join(names),
+            metric,
+            got="statistic" in raw,
+        )
+    window = raw.get("window")
+    if metric in ENGINE_ALIASES:
+        metric, implied = ENGINE_ALIASES[metric]
+        if window not in (None, implied):
+            raise where.error(
+                "window",
+                f'"{implied}" or left out (statistic {raw["statistic"]} is that window)',
+                window,
+            )
+        window = implied
+    if window is None:  # after settle where the engine has it: claims are not about the start
+        window = "after_settle" if "after_settle" in STATISTIC_WINDOWS[metric] else "run"
+    if window not in STATISTIC_WINDOWS[metric]:
+        allowed = STATISTIC_WINDOWS[metric]
+        raise where.error(
+            "window",
+            " | ".join(f'"{w}"' for w in allowed)
+            + f" (the windows the engine computes {metric} over)",
+            window,
+        )
+    event = raw.get("event", 0)
+    if "event" in raw and not window.endswith("_event"):
+        raise where.error(
+            "event", 'left out unless window = "before_event" or "after_event"', event
+        )
+    if isinstance(event, bool) or not isinstance(event, int) or event < 0:
+        raise where.error(
+            "event", "the index of an [[events]] table of the scenario (0 = the first)", event
+        )
+    if metric == "rms_model_error_lsb":
+        from rimp_arm.controllers import REGISTRY
+        from rimp_arm.controllers.mrac import ModelReferenceLaw
+
+        if not issubclass(REGISTRY[law], ModelReferenceLaw):
+            raise where.error(
+                "statistic",
+                "a metric the law has (rms_model_error_lsb is a model-reference law's, "
+                f"y - psi of its model (7); {law} has none)",
+                metric,
+            )
+    return Statistic(metric, window, event)
+
+
+def _threshold(raw: Mapping[str, Any], where: _Where, stat: Statistic) -> Threshold:
+    given = [k for k in ("at_least", "at_most") if k in raw]
+    if len(given) != 1:
+        raise ScenarioError(
+            f"{where}: at_least / at_most: give exactly one (the threshold: at_least = x "
+            f"for a statistic that must reach x, at_most = x for one that must stay below); "
+            f"got {' and '.join(given) or 'neither'}"
+        )
+    op = given[0]
+    v = raw[op]
+    share = stat.metric in ("within_1lsb", "saturation_fraction")
+    if not _num(v) or (share and not 0.0 <= v <= 1.0) or (not share and v < 0):
+        allowed = "a share in [0, 1]" if share else "a number >= 0 (the statistic's unit)"
+        raise where.error(op, f"{allowed} for {stat.metric}", v)
+    return Threshold(op, float(v))  # type: ignore[arg-type]
+
+
+def _seed(raw: Mapping[str, Any], family: dict[str, Any], where: _Where) -> int:
+    if "seed" in raw and "seed" in family:
+        raise ScenarioError(
+            f"{where}: seed: given twice (in [[claim]] and in [claim.family]); allowed: once"
+        )
+    seed = family.pop("seed", raw.get("seed", 0))
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise where.error("seed", "an integer >= 0 (the draws' and the bootstrap's seed)", seed)
+    return seed
+
+
+def _empty_payload_kg() -> float:
+    from rimp_arm.plants.base import PayloadLimits
+
+    return float(PayloadLimits.min_kg)
+
+
+def _fixed_value(key: str, value: Any, label: str, notes: list[str]) -> Any:
+    """A fixed value as the engine takes it: a payload of 0 kg is the empty gripper, which
+    the engine models as 0.001 kg (MuJoCo needs a mass)."""
+    if key == "plant.payload_mass" and _num(value) and value == 0:
+        empty = _empty_payload_kg()
+        notes.append(
+            f"{label} {key} = 0 kg read as {empty:g} kg, the empty gripper (MuJoCo needs a mass)"
+        )
+        return empty
+    return value
+
+
+def _overrides(table: Any, label: str, where: _Where, notes: list[str]) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise where.error(
+            label, 'a table of "--set key" = value (e.g. { "scenario.duration" = 8.0 })', table
+        )
+    out = {}
+    for key, value in _flat(table).items():
+        if key in _NOT_SET:
+            raise ScenarioError(f"{where}: {label}: {key}: cannot be set here; {_NOT_SET[key]}")
+        out[key] = _fixed_value(key, value, label, notes)
+    return out
+
+
+def _load(scenario: str, overrides: Mapping[str, Any], law: str, where: _Where, label: str):
+    from rimp_arm.engine.loading import load_for_run
+
+    try:
+        return load_for_run(scenario, {**overrides, "scenario.nsim": 1}, law)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {label}: {exc}") from None
+
+
+def _factors(family, scenario, overrides, law, base, where, notes) -> list[Factor]:
+    """The family's keys checked: a key that may differ between the simulations of one
+    run (`engine.loading.load_batch` takes exactly these), not fixed too, bounds [lo, hi]
+    with lo < hi that both load; integer keys drawn as integers."""
+    from rimp_arm.engine.loading import per_sim_keys
+    from rimp_arm.plants import get_plant
+
+    model_keys = [f"plant.{k}" for k in get_plant(base["scenario"]["model"]).model_params]
+    allowed = per_sim_keys(base) + model_keys
+    out = []
+    for key, bounds in family.items():
+        label = f'[claim.family]."{key}"'
+        if key in _NOT_SET:
+            raise ScenarioError(f"{where}: {label}: cannot be drawn; {_NOT_SET[key]}")
+        if key not in allowed:
+            raise ScenarioError(
+                f"{where}: {label}: not a key that may differ between the simulations of a "
+                f"run of {base.name} with {law}; allowed: {', '.join(allowed)}"
+            )
+        if key in overrides:
+            raise ScenarioError(
+                f"{where}: {label}: also in overrides; allowed: fix it or draw it, not both"
+            )
+        if not (isinstance(bounds, list) and len(bounds) == 2 and all(_num(b) for b in bounds)):
+            raise where.error(
+                label, "[lo, hi], two finite numbers (drawn uniformly between)", bounds
+            )
+        lo, hi = bounds
+        if not lo < hi:
+            raise where.error(label, "[lo, hi] with lo < hi", bounds)
+        note = ""
+        if key == "plant.payload_mass" and lo == 0:
+            lo = _empty_payload_kg()
+            note = (
+                f"a lower bound of 0 kg is read as {lo:g} kg, the empty gripper (MuJoCo "
+                "needs a mass)"
+            )
+            notes.append(f"{label}: {note}")
+            if not lo < hi:
+                raise where.error(
+                    label, f"[lo, hi] with hi > {lo:g} kg (the empty gripper)", bounds
+                )
+        integer = _is_integer_key(scenario, overrides, law, key, lo, hi)
+        if integer and not all(isinstance(b, int) for b in bounds):
+            raise where.error(label, f"[lo, hi], two integers ({key} takes integers)", bounds)
+        for b in (lo, hi):
+            try:
+                from rimp_arm.engine.loading import load_for_run
+
+                load_for_run(scenario, {**overrides, key: int(b) if integer else b}, law)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{where}: {label}: the bound {b!r}: {exc}") from None
+        out.append(Factor(key, float(lo), float(hi), integer, note))
+    return out
+
+
+def _is_integer_key(scenario, overrides, law, key: str, lo: float, hi: float) -> bool:
+    """Whether `key` takes integers only: its value halfway between the bounds is refused
+    as a float and taken as an integer."""
+    from rimp_arm.engine.loading import load_for_run
+
+    mid = (lo + hi) / 2
+    try:
+        load_for_run(scenario, {**overrides, key: float(mid)}, law)
+        return False
+    except ScenarioError:
+        pass
+    try:
+        load_for_run(scenario, {**overrides, key: int(round(mid))}, law)
+        return True
+    except ScenarioError:
+        return False
+
+
+def _control(raw, where, scenario, overrides, law, family, notes) -> Control | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or not raw:
+        raise where.error(
+            "[claim.control]", 'a table: law = "NAME" and/or "--set key" = value', raw
+        )
+    table = dict(raw)
+    ctrl_law = _law(table, where, "law") if "law" in table else None
+    table.pop("law", None)
+    over = _overrides(table, "[claim.control]", where, notes)
+    for key in over:
+        if key in family_keys(family):
+            raise ScenarioError(
+                f"{where}: [claim.control].{key}: drawn by the family; allowed: a key the "
+                "family does not draw (the control is judged on the same conditions)"
+            )
+    if ctrl_law is None and not over:
+        raise where.error("[claim.control]", "a law or a --set key that changes the claim", raw)
+    merged = {**overrides, **over}
+    _load(scenario, merged, ctrl_law or law, where, "[claim.control]")
+    _check_draws(scenario, merged, ctrl_law or law, family, where, "[claim.control]")
+    return Control(ctrl_law, over)
+
+
+def family_keys(family: Family) -> list[str]:
+    return [f.key for f in family.factors]
+
+
+def _check_draws(scenario, overrides, law, family: Family, where: _Where, label: str) -> None:
+    """Every drawn condition loads (load_batch validates each simulation as a run)."""
+    from rimp_arm.config.scenario import model_name
+    from rimp_arm.engine.loading import load_batch
+    from rimp_arm.model import physics_timestep
+
+    if not family.factors:
+        return
+    draws = family.draw(timestep=physics_timestep(model_name(scenario, overrides)))
+    try:
+        load_batch(scenario, overrides, law, draws)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {label}: a drawn condition: {exc}") from None
+
+
+def _check_window(stat: Statistic, base, where: _Where) -> None:
+    """An event window needs the event; an after-settle window needs samples after it."""
+    if stat.window.endswith("_event"):
+        n = len(base["events"])
+        if stat.event >= n:
+            have = f"events 0..{n - 1}" if n else "no events"
+            raise where.error(
+                "event",
+                f"the index of an [[events]] table of {base.name} (it has {have})",
+                stat.event,
+            )
