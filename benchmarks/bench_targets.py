@@ -121,8 +121,9 @@ def big_sweep(workers: int, duration: float = 20.0) -> tuple[float, int]:
 
 
 def vec_env_against_batch(n: int = 64, steps: int = 200) -> tuple[float, float]:
-    """Simulated s per wall s: VecEnv(n) stepped with uniform random actions (resets
-    included) against `rimp_arm.run` of a Batch of n of the same scenario."""
+    """Simulated s per wall s: VecEnv(n) stepped with uniform random actions (the steps
+    of 10 s of its 12 s episodes: a sub-environment resets only where it terminates)
+    against `rimp_arm.run` of a Batch of n of the same scenario."""
     import rimp_arm.env as renv
 
     scenario = "pressure_drop"
@@ -136,6 +137,7 @@ def vec_env_against_batch(n: int = 64, steps: int = 200) -> tuple[float, float]:
         vec.step(actions[k])
     period = 0.05
     vec_rate = n * (steps - 1) * period / (time.perf_counter() - t0)
+    vec.close()
     duration = 10.0
     masses = list(np.linspace(10.0, 40.0, n))
     rimp_arm.run(scenario, scenario__duration=6.0)  # compile and warm (its event at 5 s)
@@ -198,7 +200,7 @@ def main() -> None:
 
     vec, batch = vec_env_against_batch()
     print(
-        f"5. VecEnv(64) pressure_drop (random actions, resets included): {vec:.0f} sim-s per "
+        f"5. VecEnv(64) pressure_drop (random actions): {vec:.0f} sim-s per "
         f"wall s; the engine's Batch of 64 of it: {batch:.0f}; ratio {vec / batch:.2f}"
     )
 

@@ -529,3 +529,35 @@ def test_ctrl_c_keeps_finished_claims_and_resume_finishes(tmp_path):
         "classical P keeps 1 LSB",
         "classical P (long) keeps 1 LSB",
     ]
+
+
+def test_a_family_of_one_condition_cannot_hold(tmp_path):
+    """No family: every condition is the nominal one, and runs are deterministic: the share
+    is of 1 distinct condition (Clopper-Pearson [0.025, 1]), so the claim cannot HOLD however
+    many conditions are asked for (a true claim, at_least 0.2 of fixed (24))."""
+    f = _claims(
+        tmp_path,
+        f"""\
+[[claim]]
+name = "fixed gain, one condition forty times"
+law = "fixed_p"
+scenario = "pressure_drop"
+statistic = "within_1lsb"
+at_least = 0.2
+conditions = 40
+overrides = {SHORT}
+""",
+    )
+    (r,) = judge_file(f, tmp_path / "out")
+    fam = r.judgement.family
+    assert (fam["k"], fam["n"], fam["drawn"]) == (1, 1, 40)
+    assert r.judgement.nominal["side"] == "pass"
+    assert r.verdict == "UNDECIDED"
+
+
+def test_too_short_a_window_has_no_interval_and_is_undecided():
+    """Fewer than 11 instants (arch's least for a block length): no interval, no crash."""
+    x = np.r_[np.ones(6), np.zeros(2)].reshape(-1, 1)
+    iv = stats.share_interval(x, "at_least")
+    assert iv.value == 0.75 and math.isnan(iv.lo) and math.isnan(iv.hi)
+    assert stats.bootstrap_interval(x, lambda d: float(d.mean())).n == 8

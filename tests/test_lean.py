@@ -14,6 +14,7 @@ import rimp_arm
 from rimp_arm.config.scenario import ScenarioError, bundled
 from rimp_arm.engine.runner import SinkBase, load_for_run, run_scenario
 from rimp_arm.plants import get_plant
+from rimp_arm.plants.electric import ElectricArm
 from rimp_arm.plants.hydraulic.plant import HydraulicArm
 from rimp_arm.plants.lean import FULL, Features
 from rimp_arm.sim import Simulator
@@ -107,8 +108,9 @@ def test_features_follow_what_the_run_uses():
         assert plant.features(scn) == want, name
         assert plant.features(scn, hold="weld") == FULL, name  # the weld needs the free body
         assert plant.features(load_for_run(name, {"scenario.lean": False}, None)) == FULL
-    electric = get_plant("electric")
-    assert electric.features(load_for_run("electric_painting_line", {}, None)) == LEAN
+    electric = get_plant("electric")  # keeps implicitfast (test_the_motor_rail...)
+    want = Features(free_payload=False, contacts="pairs", integrator=None)
+    assert electric.features(load_for_run("electric_painting_line", {}, None)) == want
     lean = plant.load_model(load_for_run("painting_line", {}, None)["plant"], LEAN)
     full = rimp_arm.load_model()
     assert (lean.nv, lean.neq, lean.npair, lean.ngravcomp) == (3, 0, 1, 0)
@@ -177,3 +179,93 @@ def test_the_forearm_on_the_floor_lean_and_full():
     assert np.max(np.abs(full - lean)) <= FLOOR_BOUND_RAD
     # negative control: the floor does act (without contacts the arm sinks 0.4 rad deeper)
     assert np.max(np.abs(full - _pressed_on_floor(LEAN, contacts=False))) > 0.1
+
+
+RAIL_BOUND = 1e-13
+#: the electric arm driven to its 40 V rail: the shoulder swung 1.05 rad in 0.4 s
+RAIL = {
+    "reference.times": [0.0, 0.1, 0.5, 1.5],
+    "reference.waypoints": [[0, 0.3, -0.9], [0, 0.3, -0.9], [0, -0.75, -0.9], [0, -0.75, -0.9]],
+    "scenario.duration": 1.5,
+}
+
+
+def _electric_rail(lean: bool) -> tuple[dict, np.ndarray]:
+    scn = load_for_run("electric_waist_swing", {**RAIL, "scenario.lean": lean}, None)
+    rec = Recorder()
+    res = run_scenario(scn, [rec])
+    return _clean(res.metrics), rec.array()
+
+
+def test_the_motor_rail_lean_and_full(monkeypatch):
+    """At the voltage rail the motors' torque depends on their speed (back EMF), which
+    implicitfast integrates implicitly: the lean electric arm keeps implicitfast and gives
+    the full run within RAIL_BOUND (its implicit solve over 3 dofs rounds otherwise than the
+    full model's over 9; measured 1.5e-16 in the 1 kHz records), the same figures to 12
+    digits."""
+    (ma, ra), (mb, rb) = _electric_rail(True), _electric_rail(False)
+    joints = ma["joints"]
+    assert max(joints[j]["saturation_fraction"] for j in joints) > 0.01  # at the rail
+    assert np.max(np.abs(ra - rb)) <= RAIL_BOUND
+    for j in joints:
+        for key, v in joints[j].items():
+            assert v == pytest.approx(mb["joints"][j][key], rel=1e-12, abs=1e-12), (j, key)
+    # negative control: Euler, which does not integrate the back EMF implicitly, differs
+    monkeypatch.setattr(ElectricArm, "lean_integrator", "euler")
+    _, re = _electric_rail(True)
+    assert np.max(np.abs(re - rb)) > 1e-4
+
+
+def _into_the_limits(features: Features) -> np.ndarray:
+    sim = Simulator(rimp_arm.load_model(features=features))
+    sim.reset(np.array([0.5, 0.8, 0.3]))
+    u = sim.batch.bind("ctrl")[0] + np.array([0.6, 0.6, 0.6])  # every joint up, to its limit
+    rec = sim.rollout(np.ascontiguousarray(np.tile(u, (1, 3000, 1))))
+    return rec["qpos"][0][:, sim.arm_qpos_adr].copy()
+
+
+def test_the_joint_limits_lean_and_full():
+    full, lean = _into_the_limits(FULL), _into_the_limits(LEAN)
+    model = rimp_arm.load_model()
+    upper = model.jnt_range[[model.joint(j).id for j in ("shoulder", "elbow")], 1]
+    assert np.all(full[-1, 1:] > upper)  # the limits act (the soft constraint lets them in)
+    np.testing.assert_array_equal(full, lean)
+
+
+def test_a_plant_with_a_one_argument_load_model_still_runs(monkeypatch):
+    """A plant's load_model(plant_table) of the documented form: a full-feature run passes
+    no features to it."""
+    from rimp_arm.plants.base import Plant
+
+    def load_model(self, plant):  # the form "Adding a plant" documents
+        return self.build(payload_mass=plant.get("payload_mass"))
+
+    monkeypatch.setattr(ElectricArm, "load_model", load_model)
+    monkeypatch.setattr(ElectricArm, "supports_lean", False)
+    assert "load_model" not in vars(Plant) or Plant.load_model is not load_model
+    res = rimp_arm.run("electric_painting_line", scenario__duration=0.5)
+    assert res.metrics["nsim"] == 1
+
+
+def test_pairs_follow_mujocos_filter():
+    """The lean pairs are the pairs MuJoCo's own filter collides (a mocap body never with
+    the world, an explicit pair not twice), compared with the contacts MuJoCo makes."""
+    from rimp_arm.plants.lean import _geom_pairs
+
+    xml = """<mujoco><worldbody>
+      <geom name="floor" type="plane" size="2 2 0.1"/>
+      <body name="m" mocap="true" pos="0 0 0.05"><geom name="mg" size="0.1"/></body>
+      <body name="a" pos="0 0 0.1"><freejoint/><geom name="ag" size="0.1"/></body>
+      <body name="b" pos="0.05 0 0.08"><freejoint/><geom name="bg" size="0.1"/></body>
+      </worldbody><contact><pair geom1="ag" geom2="bg"/></contact></mujoco>"""
+    spec = mujoco.MjSpec.from_string(xml)
+    model = spec.compile()
+    d = mujoco.MjData(model)
+    mujoco.mj_forward(model, d)
+    made = {frozenset(map(int, c.geom)) for c in d.contact}
+    explicit = {frozenset((int(model.pair_geom1[0]), int(model.pair_geom2[0])))}
+    found = {frozenset(p) for p in _geom_pairs(spec, model)}
+    assert found == made - explicit
+    g = {n: model.geom(n).id for n in ("floor", "mg", "ag", "bg")}
+    assert frozenset((g["floor"], g["mg"])) not in found  # neither moves
+    assert len(found) == 4  # floor and the mocap body each with both free bodies

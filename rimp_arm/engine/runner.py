@@ -45,7 +45,7 @@ from rimp_arm.engine.results import (  # noqa: F401
     quantise,
 )
 from rimp_arm.engine.sinks import Sink, SinkBase, close_sinks  # noqa: F401
-from rimp_arm.plants import get_plant
+from rimp_arm.plants import compile_model, get_plant
 from rimp_arm.signals import interrupt_behind
 from rimp_arm.sim import Simulator, steps_per_period
 
@@ -72,7 +72,7 @@ def setup(
         )
     plant = get_plant(scn["scenario"]["model"])
     try:
-        model = plant.load_model(scn["plant"], plant.features(scn, Simulator.hold_mode))
+        model = compile_model(plant, scn, Simulator.hold_mode)
     except ValueError as exc:  # a [plant] value the model cannot take
         raise ScenarioError(f"{scn.path}: [plant]: {exc}") from None
     nsim = len(scenarios)

@@ -21,6 +21,7 @@ from rimp_arm.engine.bank import EventSchedule, GridSignal
 from rimp_arm.engine.loading import build_reference
 from rimp_arm.engine.results import LOST_TRACKING_REV, quantise
 from rimp_arm.errors import ScenarioError
+from rimp_arm.plants import compile_model
 from rimp_arm.sim import Simulator, steps_per_period
 
 
@@ -34,7 +35,7 @@ class BatchedEpisodes:
         scn, plant = env.scn, env.plant
         self.scn, self.plant, self.preview = scn, plant, env.preview
         try:
-            model = plant.load_model(scn["plant"], plant.features(scn, Simulator.hold_mode))
+            model = compile_model(plant, scn, Simulator.hold_mode)
         except ValueError as exc:
             raise ScenarioError(f"{scn.path}: [plant]: {exc}") from None
         if nthread is None:

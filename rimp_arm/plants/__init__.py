@@ -12,6 +12,7 @@ from rimp_arm.plants.base import (
     EventType,
     PayloadLimits,
     Plant,
+    compile_model,
     get_plant,
     register,
 )
@@ -29,6 +30,7 @@ __all__ = [
     "HydraulicArm",
     "PayloadLimits",
     "Plant",
+    "compile_model",
     "get_plant",
     "register",
 ]

@@ -276,6 +276,16 @@ def register(cls: type[Plant]) -> type[Plant]:
     return cls
 
 
+def compile_model(plant: Plant, scn: Mapping[str, Any], hold: str = "rigid") -> mujoco.MjModel:
+    """The model of a run of the validated scenario `scn` on `plant`: with the features the
+    run uses (`Plant.features`), given to `load_model` only when they are not every feature,
+    so a plant's one-argument `load_model(plant_table)` keeps working."""
+    features = plant.features(scn, hold)
+    if features.full:
+        return plant.load_model(scn["plant"])
+    return plant.load_model(scn["plant"], features)
+
+
 def get_plant(name: str) -> Plant:
     """The plant of [scenario] model `name` (an alias resolved); the bundled plants are
     registered by importing `rimp_arm.plants`, which is where callers get this from."""

@@ -70,13 +70,20 @@ FULL = Features()
 
 def _geom_pairs(spec: mujoco.MjSpec, model: mujoco.MjModel) -> list[tuple[int, int]]:
     """Geom pairs (ids of `model`, compiled from `spec`) that MuJoCo's filter lets collide:
-    contype/conaffinity, not in one body, not both static, not parent and child (the
-    `filterparent` flag), not excluded (MuJoCo's mj_collision filters)."""
+    contype/conaffinity, not in one body, not both static (the world's, or mocap bodies),
+    not parent and child (the `filterparent` flag), not excluded, and not an explicit pair
+    already (MuJoCo's mj_collision filters)."""
     excluded = {
         frozenset((model.body(e.bodyname1).id, model.body(e.bodyname2).id)) for e in spec.excludes
     }
+    pairs = zip(model.pair_geom1, model.pair_geom2, strict=True)
+    explicit = {frozenset((int(a), int(b))) for a, b in pairs}
     filterparent = not model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
     weld, parent = model.body_weldid, model.body_parentid
+
+    def static(w: int) -> bool:  # a weld root that is the world or a mocap body
+        return w == 0 or int(model.body_mocapid[w]) >= 0
+
     out = []
     for g1 in range(model.ngeom):
         for g2 in range(g1 + 1, model.ngeom):
@@ -86,8 +93,10 @@ def _geom_pairs(spec: mujoco.MjSpec, model: mujoco.MjModel) -> list[tuple[int, i
                 continue
             b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
             w1, w2 = int(weld[b1]), int(weld[b2])
-            if w1 == w2 or frozenset((b1, b2)) in excluded:
+            if w1 == w2 or frozenset((b1, b2)) in excluded or frozenset((g1, g2)) in explicit:
                 continue  # one rigid body (the world's static geoms among them), or excluded
+            if static(w1) and static(w2):
+                continue  # neither moves: a mocap body against the world or another
             related = int(weld[parent[w1]]) == w2 or int(weld[parent[w2]]) == w1
             if filterparent and w1 and w2 and related:
                 continue
@@ -104,7 +113,10 @@ def _mixed(model: mujoco.MjModel, g1: int, g2: int) -> dict:
         g = g1 if p1 > p2 else g2
         condim, fr = int(model.geom_condim[g]), model.geom_friction[g].copy()
         solref, solimp = model.geom_solref[g].copy(), model.geom_solimp[g].copy()
+        adhesion = float(model.geom_adhesion[g])
     else:
+        # adhesion: the sum of the two (XMLreference, geom adhesion)
+        adhesion = float(model.geom_adhesion[g1]) + float(model.geom_adhesion[g2])
         condim = max(int(model.geom_condim[g1]), int(model.geom_condim[g2]))
         fr = np.maximum(model.geom_friction[g1], model.geom_friction[g2])
         s1, s2 = float(model.geom_solmix[g1]), float(model.geom_solmix[g2])
@@ -129,6 +141,7 @@ def _mixed(model: mujoco.MjModel, g1: int, g2: int) -> dict:
         "solimp": list(solimp),
         "margin": max(float(model.geom_margin[g1]), float(model.geom_margin[g2])),
         "gap": max(float(model.geom_gap[g1]), float(model.geom_gap[g2])),
+        "adhesion": adhesion,
     }
 
 
@@ -136,10 +149,15 @@ def lean_spec(spec: mujoco.MjSpec, features: Features) -> mujoco.MjSpec:
     """Remove from a composed arm's spec (the payload body `payload` with free joint
     `payload_free`, weld `payload_weld`, exclusion `payload_forearm`) what `features`
     leaves out; returns the spec (edited in place)."""
+    if features.full:
+        return spec
     if not features.free_payload:
+        # the weld's compiled relpose (MuJoCo computes one the file leaves out) and body1
+        composed = spec.compile()
+        w = composed.equality("payload_weld").id
+        grip = np.array(composed.eq_data[w, 3:10], dtype=float)
+        flange = composed.body(int(composed.eq_obj1id[w])).name
         weld = spec.equality("payload_weld")
-        grip = np.asarray(weld.data[3:10], dtype=float).copy()
-        flange = weld.name1
         body = spec.body("payload")
         for joint in list(body.joints):
             spec.delete(joint)

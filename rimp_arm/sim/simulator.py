@@ -104,6 +104,8 @@ class Simulator(PayloadHold, DriveParameters, Records):
         arm (per simulation, from its payload mass and drive parameters). The payload is held on the
         flange (rigidly or by the weld, per `hold`), or, with payload_at (m, world), released
         and resting there (for pick-up)."""
+        if payload_at is not None:  # before anything is reset
+            self._need_free_payload("a released payload at reset (payload_at)")
         self.batch.reset(keyframe=self.model.key("home").id)
         if self.held.any():  # the forearm's own inertial again
             was = np.flatnonzero(self.held)
@@ -113,8 +115,6 @@ class Simulator(PayloadHold, DriveParameters, Records):
         if self.free_payload and self.batch.expanded("eq_data") is not None:
             # a pick-up's grip: the weld's again
             self.batch.expand("eq_data")[:, self.weld] = self.model.eq_data[self.weld]
-        if payload_at is not None:
-            self._need_free_payload("a released payload at reset (payload_at)")
         if params is not None:
             self.set_payload_mass(params.payload_mass)
             for p, v in params.drive.items():

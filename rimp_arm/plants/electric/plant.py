@@ -36,9 +36,10 @@ class ElectricArm(Plant):
     joint_states_schema = "rimp.ElectricJointStates"
     torque_driven = True
     supports_lean = True
-    # the motors' implicit damping terms vanish from the trajectories at the 1 ms step as
-    # measured (tests/test_lean.py): Euler steps them as implicitfast does, with less work
-    lean_integrator = "euler"
+    # implicitfast stays: at the 40 V rail the motors' torque depends on their speed (back
+    # EMF), which implicitfast integrates implicitly and Euler does not (below it the two
+    # give the same bits; tests/test_lean.py, at the rail)
+    lean_integrator = None
 
     @classmethod
     def check(cls, data: Mapping[str, Any], where: str) -> None:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from rimp_arm.arm import set_arm_pose, static_actuator_forces
+from rimp_arm.arm import payload_weld, set_arm_pose, static_actuator_forces
 from rimp_arm.plants.hydraulic.model import JOINTS
 from rimp_arm.plants.hydraulic.valves import valve_params
 
@@ -53,7 +53,13 @@ def arm_inertia(model: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     mass = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, d, mass)
     m_arm = mass[np.ix_(arm, arm)].copy()
-    if d.eq_active[model.equality("payload_weld").id]:
+    weld = payload_weld(model)
+    if weld is None:  # a lean model's payload waits at its compiled pose, not on the flange
+        raise ValueError(
+            "arm_inertia needs the payload's free body on the flange: a model with every "
+            "feature (rimp_arm.load_model()), not a lean one"
+        )
+    if d.eq_active[weld]:
         pid, fore = model.body("payload").id, model.body("forearm").id
         jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         mujoco.mj_jac(model, d, jp, jr, d.xipos[pid], fore)

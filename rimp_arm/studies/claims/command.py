@@ -338,7 +338,9 @@ def _family_lines(r: ClaimResult, j: Judgement) -> list[str]:
             if drawn
             else "Nothing drawn: every condition is the nominal one"
         )
-        + f". {fam['n']} of the declared {d['conditions']} conditions judged.",
+        + f". {fam.get('drawn', fam['n'])} of the declared {d['conditions']} conditions "
+        f"judged, {fam['n']} distinct (conditions drawn alike count once: runs are "
+        "deterministic).",
         "",
         f"Passing: {_share(fam)} (Clopper-Pearson 95%), {where} the declared share "
         f"{d['family_share']:g}.",
@@ -346,7 +348,7 @@ def _family_lines(r: ClaimResult, j: Judgement) -> list[str]:
     ]
     keys = list(drawn)
     lines += [
-        "| # | " + " | ".join(f"`{k}`" for k in keys) + " | statistic | joint | passes |",
+        "| # | " + "".join(f"`{k}` | " for k in keys) + "statistic | joint | passes |",
         "|---" * (len(keys) + 4) + "|",
     ]
     for i, row in enumerate(fam["conditions"]):

@@ -247,8 +247,9 @@ class Claim:
 
     def key(self, quick: bool) -> str:
         """A hash of everything the claim's result depends on: the declaration, the
-        scenario file's text, --quick, the versions of rimp-arm and MuJoCo, the judge's
-        layout."""
+        scenario file's text, --quick, the versions of rimp-arm, MuJoCo, numpy and arch (the
+        bootstrap), the judge's layout."""
+        import arch
         import mujoco
 
         from rimp_arm._version import __version__
@@ -259,7 +260,7 @@ class Claim:
             "claim": self.declaration(),
             "scenario_text": read_text(resolve(self.scenario)),
             "quick": quick,
-            "versions": [__version__, mujoco.__version__],
+            "versions": [__version__, mujoco.__version__, np.__version__, arch.__version__],
         }
         text = json.dumps(blob, sort_keys=True, default=repr)
         return hashlib.sha256(text.encode()).hexdigest()[:16]

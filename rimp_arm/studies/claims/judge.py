@@ -281,11 +281,17 @@ def judge_under(
                 "problem": problem,
             }
         )
-    k = sum(r["holds"] for r in rows)
-    lo, hi = stats.clopper_pearson(k, n)
+    # conditions drawn alike are one condition (runs are deterministic): the share is over
+    # the distinct ones, so no family (or a narrow integer one) cannot pass for a wide one
+    distinct: dict[str, bool] = {}
+    for r in rows:
+        distinct.setdefault(repr(sorted(r["values"].items())), r["holds"])
+    k, n_distinct = sum(distinct.values()), len(distinct)
+    lo, hi = stats.clopper_pearson(k, n_distinct)
     fam = {
         "k": k,
-        "n": n,
+        "n": n_distinct,
+        "drawn": n,
         "share": k / n,
         "lo": lo,
         "hi": hi,
@@ -293,7 +299,9 @@ def judge_under(
         "conditions": rows,
     }
     echo(
-        f"  {label}family: {k} of {n} conditions pass, share [{lo:.3f}, {hi:.3f}] "
+        f"  {label}family: {k} of {n_distinct} distinct conditions pass"
+        + (f" ({n} drawn)" if n_distinct != n else "")
+        + f", share [{lo:.3f}, {hi:.3f}] "
         f"({time.perf_counter() - t0:.1f} s)"
     )
     return Judgement(stats.decide(nominal["side"], fam["side"]), nominal, fam)

@@ -84,6 +84,11 @@ class Interval:
     n: int = 0
 
 
+#: the fewest instants a block length is estimated from (arch's optimal_block_length needs
+#: 11 rows): a shorter window has no interval, and its claim is undecided there
+MIN_ROWS = 11
+
+
 def block_length(series: np.ndarray) -> int | None:
     """The circular bootstrap's block length for a (n, m) series (n instants, m joints):
     the largest of the columns' Politis-White estimates (the longest dependence of any
@@ -125,8 +130,9 @@ def bootstrap_interval(
     x = x.reshape(len(x), -1)
     value = float(statistic(x))
     n = len(x)
-    if n < 2 or not math.isfinite(value):
-        return Interval(value, math.nan, math.nan, "none (too few sampling instants)", None, n)
+    if n < MIN_ROWS or not math.isfinite(value):
+        why = f"none (fewer than {MIN_ROWS} sampling instants in the window)"
+        return Interval(value, math.nan, math.nan, why, None, n)
     b = block_length(x if block_series is None else block_series)
     if b is None:
         return Interval(value, value, value, "constant series (the point)", None, n)
@@ -161,7 +167,7 @@ def share_interval(
 
     iv = bootstrap_interval(ind, worst, seed=seed, reps=reps)
     n = len(ind)
-    if n < 2 or not math.isfinite(iv.value):
+    if n < MIN_ROWS or not math.isfinite(iv.value):
         return iv
     shares = ind.mean(axis=0)
     j = int(np.argmin(shares) if op == "at_least" else np.argmax(shares))
