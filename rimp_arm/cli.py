@@ -191,11 +191,54 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _shown(value) -> str:
+    """A default as people read it: floats to 4 significant digits (no float noise such
+    as 7.199999999999999), lists of them likewise."""
+    if isinstance(value, bool) or not isinstance(value, float | int | list | tuple):
+        return repr(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_shown(v) for v in value) + "]"
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def _summary(doc: str | None) -> str:
+    """A docstring's first paragraph, on one line (its first line alone may stop mid-way)."""
+    text = (doc or "").strip().split("\n\n")[0]
+    return " ".join(text.split())
+
+
+def list_defaults(model: str) -> dict[str, dict[str, object]]:
+    """Each law's parameter defaults as the runs of `model` use them: a default that follows
+    the plant (`Param.nominal`) takes the model's measured value (`Plant.nominal` of its
+    default [plant] table), as `rimp_arm.engine.bank.make_controller` does."""
+    from rimp_arm.controllers import REGISTRY
+    from rimp_arm.plants import get_plant
+
+    nominal = get_plant(model).nominal({})
+    out: dict[str, dict[str, object]] = {}
+    for name, cls in REGISTRY.items():
+        values: dict[str, object] = {}
+        for key, p in cls.params.items():
+            if p.nominal and p.nominal[0] in nominal:
+                q, factor = p.nominal
+                values[key] = [factor * float(x) for x in nominal[q]]
+            else:
+                values[key] = p.default
+        out[name] = values
+    return out
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from rimp_arm.config.scenario import load
     from rimp_arm.controllers import REGISTRY
+    from rimp_arm.model import canonical_variant
     from rimp_arm.plants import PLANTS
 
+    try:
+        model = canonical_variant(args.model)
+    except ValueError as exc:
+        raise ScenarioError(f"--model {args.model}: {exc}") from None
+    defaults = list_defaults(model)
     names = [*bundled(), *REGISTRY, *PLANTS]
     w = max(len(n) for n in names) + 2
     print("scenarios:")
@@ -205,12 +248,14 @@ def cmd_list(args: argparse.Namespace) -> int:
         except ScenarioError as exc:
             desc = f"(invalid: {exc})"
         print(f"  {name:{w}s} {desc}")
-    print("controllers:")
+    print(f"controllers (defaults as runs on the {model} arm use them; --model for another):")
     for name, cls in REGISTRY.items():
-        doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
-        print(f"  {name:{w}s} {doc}")
+        print(f"  {name:{w}s} {_summary(cls.__doc__)}")
         for key, p in cls.params.items():
-            print(f"      {key} = {p.default!r}: {p.doc}")
+            value = defaults[name][key]
+            measured = p.nominal is not None and value is not p.default
+            note = f" (this arm's; without a plant {_shown(p.default)})" if measured else ""
+            print(f"      {key} = {_shown(value)}{note}: {p.doc}")
     print("models ([scenario] model):")
     for name, cls in PLANTS.items():
         print(f"  {name:{w}s} {cls.description}")
@@ -253,7 +298,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot", metavar="PATH.png", help="write a figure: error in LSB, gains, pressures"
     )
     r.set_defaults(func=cmd_run)
-    ls = command(sub, "list", "list bundled scenarios, controllers and models", "rimp-arm list")
+    ls = command(
+        sub,
+        "list",
+        "list bundled scenarios, controllers (with the defaults runs use) and models",
+        "rimp-arm list --model electric",
+    )
+    ls.add_argument(
+        "--model",
+        default="rimp1000",
+        help="the arm whose measured values the laws' defaults follow (default rimp1000)",
+    )
     ls.set_defaults(func=cmd_list)
     v = command(
         sub,
