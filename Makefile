@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: demo test test-fast test-wheel lint bench clean
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need Python 3.11 as $(PYTHON) (set PYTHON=...)"; exit 1; }
@@ -33,6 +33,17 @@ test: $(STAMP)
 # (pytest-xdist; the full suite is `make test`, CI, in one process)
 test-fast: $(STAMP)
 	cd tests && ../$(BIN)/python -m pytest -q -m "not slow" -n 2
+
+# the suite's fast part on a non-editable install (`pip install ".[test]"` into a venv of
+# its own, as a user's install gets the package), run from the source tree's tests; CI runs
+# it after `make test` (the two tests of the editable mapping skip)
+WHEEL_VENV := build/wheel-venv
+test-wheel:
+	rm -rf $(WHEEL_VENV)
+	$(PYTHON) -m venv $(WHEEL_VENV)
+	$(WHEEL_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(WHEEL_VENV)/bin/python -m pip install --quiet ".[test]" --config-settings=build-dir=build/wheel-build
+	cd tests && ../$(WHEEL_VENV)/bin/python -m pytest -q -m "not slow" -n 2
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
