@@ -304,6 +304,7 @@ def test_interrupt_keeps_finished_chunks_and_resume_runs_the_rest(cluster, tmp_p
     p, _, err = ctrl_c_when(argv, first_chunk, delay=0.3, cwd=tmp_path)
     assert p.returncode == 130, err
     assert "--resume runs the rest" in err and "Traceback" not in err
+    assert "CancelledError" not in err  # the cancelled chunks' worker warnings
     assert "rimp-arm sweep: " in err and " simulations (" in err  # the line progress (no tty)
     for _ in range(100):  # the workers stopped with the driver
         if not _running_in_group(p.pid):
@@ -541,3 +542,38 @@ def test_sweep_from_a_plain_script(tmp_path, guarded):
     assert "rows 2" in p.stdout
     said = "worker processes would run the script again" in p.stderr
     assert said is not guarded
+
+
+def test_the_workers_cancellation_warning_is_filtered_and_nothing_else():
+    import logging
+
+    from rimp_arm.studies.sweep import _QuietCancellations
+
+    def record(msg: str) -> logging.LogRecord:
+        return logging.LogRecord("distributed.worker.state_machine", 30, "", 0, msg, (), None)
+
+    f = _QuietCancellations()
+    assert not f.filter(record("Async instruction for <Task ...> ended with CancelledError"))
+    assert f.filter(record("Compute Failed"))  # control: other warnings still pass
+
+
+def test_a_ctrl_c_after_the_last_chunk_writes_the_summary(tmp_path, monkeypatch):
+    """An interrupt while the cluster closes, every chunk done: the table and summary.md are
+    written, and the interrupt says nothing is left to resume."""
+    import rimp_arm.studies.cluster as cl
+    from rimp_arm.studies.sweep import SweepInterrupted
+
+    close = cl.close
+    monkeypatch.setattr(cl, "close", lambda client, cluster: close(client, cluster) or True)
+    out = tmp_path / "sw"
+    with pytest.raises(SweepInterrupted) as info:
+        rimp_arm.sweep(
+            "pressure_drop",
+            grid={"plant.payload_mass": [10, 30]},
+            overrides={"scenario.duration": 3.0, "events.0.t": 1.0},
+            out=out,
+            workers=1,
+            progress=False,
+        )
+    assert info.value.complete
+    assert (out / "summary.md").exists() and len(pd.read_parquet(out / "results.parquet")) == 2

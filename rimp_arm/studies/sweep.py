@@ -406,6 +406,7 @@ def run_chunk(scenarios: Sequence[Scenario], nthread: int = 1) -> list[dict[str,
     from rimp_arm._version import __version__
     from rimp_arm.engine.runner import run_scenario
 
+    _quiet_cancellations()  # in the worker that runs it: a Ctrl-C cancels the chunk
     res = run_scenario(list(scenarios), nthread=nthread)
     versions = {"rimp_arm_version": __version__, "mujoco_version": mujoco.__version__}
     return [{**flatten_metrics(m), **versions} for m in res.per_sim]
@@ -529,15 +530,44 @@ def sweep(
         run = (todo, parts, keys, points, sample_idx, seed, retries, bar, failed)
         interrupted = bool(todo) and _on_cluster(scheduler, workers, run, bar)
         df = _merge(out, chunks, parts, prov)
+        # a Ctrl-C after the last chunk (while the cluster closes) leaves nothing to resume
+        complete = all((parts / f"chunk-{c.id}.parquet").exists() for c in chunks)
         if kept:
             _atomic(out / "failed.json", lambda p: Path(p).write_text(_json(failed) + "\n"))
-            if not interrupted:
+            if not interrupted or complete:
                 write_summary(df, out, keys, failed, scenario, seed, prov)
         df.attrs.update(failed=failed, chunks_run=len(todo) - len(failed))
         df.attrs["chunks_skipped"] = len(chunks) - len(todo)
     if interrupted:
-        raise KeyboardInterrupt
+        raise SweepInterrupted(complete)
     return df
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C; `complete`: every chunk had finished (the table and the
+    summary are written, nothing is left to resume)."""
+
+    def __init__(self, complete: bool) -> None:
+        super().__init__("every chunk had finished" if complete else "chunks left to run")
+        self.complete = complete
+
+
+class _QuietCancellations:
+    """A logging filter: a worker's "... ended with CancelledError" warning, which every
+    chunk running at a Ctrl-C gives (the sweep cancels them on purpose)."""
+
+    @staticmethod
+    def filter(record) -> bool:
+        return "CancelledError" not in record.getMessage()
+
+
+def _quiet_cancellations() -> None:
+    """Install `_QuietCancellations` on the worker's state-machine logger (once)."""
+    import logging
+
+    log = logging.getLogger("distributed.worker.state_machine")
+    if not any(isinstance(f, _QuietCancellations) for f in log.filters):
+        log.addFilter(_QuietCancellations())
 
 
 @contextlib.contextmanager
@@ -1039,12 +1069,20 @@ def cmd_sweep(args) -> int:
                 progress=False if args.quiet else None,
                 note=note,
             )
-        except KeyboardInterrupt:
-            print(
-                f"\nrimp-arm sweep: interrupted; finished chunks are in "
-                f"{Path(args.out) / 'results.parquet'}; --resume runs the rest",
-                file=sys.stderr,
-            )
+        except KeyboardInterrupt as exc:
+            if getattr(exc, "complete", False):
+                print(
+                    f"\nrimp-arm sweep: interrupted after every chunk had finished: "
+                    f"{Path(args.out) / 'results.parquet'} and "
+                    f"{Path(args.out) / 'summary.md'} are written",
+                    file=sys.stderr,
+                )
+            else:
+                print(
+                    f"\nrimp-arm sweep: interrupted; finished chunks are in "
+                    f"{Path(args.out) / 'results.parquet'}; --resume runs the rest",
+                    file=sys.stderr,
+                )
             return 130
     failed = df.attrs["failed"]
     if not args.quiet:
