@@ -35,17 +35,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_lean  # noqa: E402  (the probe arms, in this folder)
+from bench_sweep import GRID_SCENARIO as SCENARIO  # noqa: E402  (its sweep's scenario, laws)
+from bench_sweep import LAWS  # noqa: E402
 
 import rimp_arm  # noqa: E402
-
-SCENARIO = "painting_line"
-LAWS = (
-    "sampled_proportional",
-    "sampled_velocity_profile",
-    "sampled_table",
-    "fixed_p",
-    "classical_p",
-)
 
 
 def verdict(value: float, goal: float, most: bool) -> str:

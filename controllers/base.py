@@ -78,11 +78,8 @@ class Controller:
         measured quantities (name -> per-joint values) that defaults with `Param.nominal`
         follow; params: the law's parameters (validated by the scenario loader; unknown
         names raise KeyError)."""
-        if nominal:
-            for key, spec in self.params.items():
-                if key not in params and spec.nominal and spec.nominal[0] in nominal:
-                    q, factor = spec.nominal
-                    params[key] = [factor * float(x) for x in nominal[q]]
+        for key, value in self.followed_defaults(nominal).items():
+            params.setdefault(key, value)
         unknown = set(params) - set(self.params)
         if unknown:
             raise KeyError(f"unknown parameter(s) {sorted(unknown)} for {self.name}")
@@ -102,6 +99,18 @@ class Controller:
                 self.values[key] = value
         self.nsim = 0
         self._channels: dict[str, np.ndarray] = {}
+
+    @classmethod
+    def followed_defaults(cls, nominal: Mapping[str, Any] | None) -> dict[str, list[float]]:
+        """The defaults that follow the plant (`Param.nominal`), at its measured quantities
+        `nominal` (name -> per-joint values): what a law built without those parameters
+        uses, and what `rimp-arm list` shows."""
+        out: dict[str, list[float]] = {}
+        for key, spec in cls.params.items():
+            if nominal and spec.nominal and spec.nominal[0] in nominal:
+                q, factor = spec.nominal
+                out[key] = [factor * float(x) for x in nominal[q]]
+        return out
 
     def reset(self, nsim: int) -> None:
         """Start nsim independent copies of the law (one per simulation)."""

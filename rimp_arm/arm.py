@@ -111,13 +111,6 @@ def payload_offset(model: mujoco.MjModel) -> np.ndarray:
     return payload_grip(model)[1]
 
 
-def payload_on_flange(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
-    """Whether the flange carries the payload: its weld is active, or it has no weld (a
-    lean model's payload is held for the whole run)."""
-    weld = payload_weld(model)
-    return True if weld is None else bool(data.eq_active[weld])
-
-
 def static_actuator_forces(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     """Actuator forces (N, or N m at a motor shaft) that hold the arm at rest at data.qpos,
     the welded payload's weight included: moment^T F = qfrc_bias(qvel = 0) on the arm's
@@ -134,12 +127,13 @@ def static_actuator_forces(model: mujoco.MjModel, data: mujoco.MjData) -> np.nda
     data.qvel[:] = qvel
     dofs = arm_dofs(model)
     bias_arm = bias[dofs].copy()
-    if payload_on_flange(model, data):
+    weld = payload_weld(model)
+    if weld is None or data.eq_active[weld]:  # held: welded, or a lean model's for good
         # the weld carries the payload's weight: it acts through the flange's Jacobian at
         # the payload's centre of mass (the constraint-free equivalent of the weld force)
         pid = model.body("payload").id
         f, offset, _ = payload_grip(model)
-        if payload_weld(model) is None:  # where the free body would be, on the flange
+        if weld is None:  # where the free body would be, on the flange
             point = data.xpos[f] + data.xmat[f].reshape(3, 3) @ offset
         else:
             point = data.xipos[pid]

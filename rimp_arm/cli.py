@@ -209,22 +209,16 @@ def _summary(doc: str | None) -> str:
 
 def list_defaults(model: str) -> dict[str, dict[str, object]]:
     """Each law's parameter defaults as the runs of `model` use them: a default that follows
-    the plant (`Param.nominal`) takes the model's measured value (`Plant.nominal` of its
-    default [plant] table), as `rimp_arm.engine.bank.make_controller` does."""
+    the plant takes the model's measured value (`Plant.nominal` of its default [plant]
+    table, through `Controller.followed_defaults`, as the law built for a run does)."""
     from rimp_arm.controllers import REGISTRY
     from rimp_arm.plants import get_plant
 
     nominal = get_plant(model).nominal({})
     out: dict[str, dict[str, object]] = {}
     for name, cls in REGISTRY.items():
-        values: dict[str, object] = {}
-        for key, p in cls.params.items():
-            if p.nominal and p.nominal[0] in nominal:
-                q, factor = p.nominal
-                values[key] = [factor * float(x) for x in nominal[q]]
-            else:
-                values[key] = p.default
-        out[name] = values
+        followed = cls.followed_defaults(nominal)
+        out[name] = {key: followed.get(key, p.default) for key, p in cls.params.items()}
     return out
 
 

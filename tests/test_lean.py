@@ -18,8 +18,9 @@ from rimp_arm.plants.electric import ElectricArm
 from rimp_arm.plants.hydraulic.plant import HydraulicArm
 from rimp_arm.plants.lean import FULL, Features
 from rimp_arm.sim import Simulator
+from rimp_arm.studies.sweep import WALL_COLUMNS
 
-WALL = {"wall_time_s", "real_time_factor", "sim_seconds_per_wall_second"}
+WALL = set(WALL_COLUMNS)  # the wall-clock figures, which no two runs share
 LEAN = Features(free_payload=False, contacts="pairs", integrator="euler")
 #: the forearm pressed on the floor: lean and full runs agree within this (rad). Their
 #: contacts are equal field for field (test_lean_contact_equals_mujocos_own); the
