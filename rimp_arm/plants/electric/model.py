@@ -118,6 +118,6 @@ def _compiled(
 ) -> mujoco.MjModel:
     frictionless = variant == "electric_frictionless"
     spec = compose_electric(payload_mass=payload_mass, frictionless=frictionless)
-    model = (spec if features.full else lean_spec(spec, features)).compile()
+    model = lean_spec(spec, features).compile()  # lean_spec leaves a full one as it is
     fill_home_keyframe(model, HOME_QPOS)
     return model
