@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-wheel lint bench clean
+.PHONY: demo test test-fast test-wheel lint docs bench clean
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need Python 3.11 as $(PYTHON) (set PYTHON=...)"; exit 1; }
@@ -44,6 +44,12 @@ test-wheel:
 	$(WHEEL_VENV)/bin/python -m pip install --quiet --upgrade pip
 	$(WHEEL_VENV)/bin/python -m pip install --quiet ".[test]" --config-settings=build-dir=build/wheel-build
 	cd tests && ../$(WHEEL_VENV)/bin/python -m pytest -q -m "not slow" -n 2
+
+# the pages of docs/ as a site in build/site (--strict: a warning, e.g. a broken link, fails).
+# NO_MKDOCS_2_WARNING: Material's banner about its end of life (May 2027; Zensical, its
+# successor, reads this mkdocs.yml) is not a warning about these pages
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir build/site
 
 lint: $(STAMP)
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

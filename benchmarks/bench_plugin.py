@@ -27,7 +27,8 @@ import numpy as np
 from mujoco import rollout
 
 import rimp_arm
-from rimp_arm.model import HOME_QPOS, JOINTS, PLUGIN_NAME, compose
+from rimp_arm._plugin import PLUGIN_NAME
+from rimp_arm.model import HOME_QPOS, JOINTS, compose
 
 #: nominal actuator speed per unit valve current, for the velocity-actuator variant:
 #: about K sqrt(p_s / 2) / A_A (actuator-length units: rad/s of the waist motor, m/s of the
@@ -57,7 +58,8 @@ def velocity_model(hydraulic: mujoco.MjModel) -> mujoco.MjModel:
             **attrs,
         )
     for ext in list(root.extension.all_children()):
-        if getattr(ext, "plugin", None) == PLUGIN_NAME:
+        # the valves' plugin and the pump supply they share (the default arm's)
+        if getattr(ext, "plugin", None) in (PLUGIN_NAME, "rimp.supply"):
             ext.remove()
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
     assert model.nplugin == 0 and model.na == 0

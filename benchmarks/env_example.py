@@ -11,7 +11,6 @@ import time
 import numpy as np
 
 import rimp_arm
-from rimp_arm.controllers import REGISTRY
 from rimp_arm.env import Environment, JointView, decentralised
 
 
@@ -37,7 +36,9 @@ def main() -> None:
 
     # the paper's case (ii), computed outside the environment
     env2 = Environment(scenario, label="sampled_proportional")
-    law = REGISTRY["sampled_proportional"](env2.scn["controller"]["period"], 3, 2 * np.pi / 4096)
+    # built as `rimp-arm run --controller` builds it: the plant's nominal gains, the
+    # scenario's period and encoder (a law built from REGISTRY alone has a plant-free default)
+    law = env2.law("sampled_proportional")
     law.reset(1)
 
     def paper(obs):

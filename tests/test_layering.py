@@ -209,12 +209,11 @@ def test_generic_layers_import_no_plant_package():
     assert plant_leaks(leak) == [("rimp_arm.engine.runner", "rimp_arm.plants.hydraulic.valves")]
 
 
-def test_readme_metrics_table_is_the_declarations():
+def test_docs_metrics_table_is_the_declarations():
     import re
 
     from rimp_arm.engine.results import JOINT_METRICS
 
-    text = (ROOT / "README.md").read_text()
-    section = text.split("### Metrics")[1].split("\n## ")[0]
+    section = (ROOT / "docs" / "metrics.md").read_text()
     rows = dict(re.findall(r"^\| `(\w+)` \| (.+?) \|$", section, re.M))
     assert rows == {d.name: d.doc for d in JOINT_METRICS.values()}

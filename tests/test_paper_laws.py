@@ -1,8 +1,6 @@
 """Section 4's laws against hand-computed single-interval examples, and the report command."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -98,50 +96,8 @@ def test_identify_finds_flow_source_joints():
         assert j["gain_min"] > 0
 
 
-@pytest.mark.slow
-def test_reproduce_quick_writes_report(tmp_path):
-    out = tmp_path / "rep"
-    p = subprocess.run(
-        [sys.executable, "-m", "rimp_arm", "reproduce", "--quick", "--quiet", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
-    assert p.returncode == 0, p.stderr
-    report = (out / "report.md").read_text()
-    assert "## Claims" in report and "HOLD" in report
-    blob = json.loads((out / "metrics.json").read_text())
-    assert len(blob["claims"]) == 5
-    assert set(blob["results"]) == {
-        "nominal",
-        "pressure -20%",
-        "payload change",
-        "payload pickup",
-        "combined",
-    }
-    assert len(blob["results"]["combined"]) == 8
-    pngs = list(out.glob("*.png"))
-    assert len(pngs) == 10 and all(p.stat().st_size > 10_000 for p in pngs)
-    # the boundary map: every law judged on its cells, on the sweep's table
-    verdicts = blob["boundary"]["verdicts"]
-    assert set(verdicts) == {"(i) (22)+(23)", "(ii) (24)+(23)", "fixed-gain (24)"}
-    assert len(blob["boundary"]["cells"]) == 3 * 4 * 2  # laws x sizings x periods (quick)
-    assert "## Where the sampled laws hold" in report and "boundary_map.png" in report
-    assert (out / "boundary" / "results.parquet").is_file()
-    # the payload experiment on both arms
-    assert "### `rimp1000`" in report and "### `rimp1000_rated60`" in report
-    assert "within 1 LSB" in p.stdout
-    # section 3: the electric arm's claims, each judged, in the report and on stdout
-    s3 = blob["section3"]
-    labels = [c["claim"].split(")")[0] + ")" for c in s3["claims"]]
-    assert labels == ["(a1)", "(a2)", "(b)", "(c)", "(c')", "(d1)", "(d2)"]
-    assert all(isinstance(c["holds"], bool) and c["evidence"] for c in s3["claims"])
-    assert "## Section 3" in report and "| pick-up 4 kg | (21) SPR |" in report
-    assert "(a2) with a non-SPR h" in p.stdout
-    assert {"section3_pickup.png", "section3_waist_spr.png", "section3_gains_painting.png",
-            "section3_gains_pickup.png"} <= {p.name for p in pngs}  # fmt: skip
-    assert "### (b): the gain grid" in report and "lag floor" in report
-    assert "| pick-up 4 kg | (21) SPR | " in report.split("### Adaptation")[1]
+# the whole `reproduce --quick` (report, metrics, plots, map, section 3) is checked where
+# the README shows it: tests/test_docs.py, `_check_reproduce`
 
 
 @pytest.mark.slow

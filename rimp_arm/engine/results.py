@@ -531,7 +531,7 @@ def format_table(m: Mapping[str, Any]) -> str:
         + f"scenario {m['scenario']}  controller {m['controller']}  "
         f"dt {m['period_s'] * 1e3:g} ms  encoder {m['encoder_bits']} bit "
         f"(1 LSB = {m['lsb_rad'] * 1e3:.3f} mrad)",
-        f"{'joint':9s} {'within 1 LSB':>12s} {'after settle':>12s} {'max |e| LSB':>11s} "
+        f"{'joint':9s} {'1 LSB (run)':>12s} {'1 LSB (set.)':>12s} {'max |e| LSB':>11s} "
         f"{'RMS LSB':>8s} {'RMS mrad':>8s} {'RMS cont.':>9s}"
         + (f" {'RMS y-psi':>9s}" if model_error else ""),
     ]
@@ -547,6 +547,10 @@ def format_table(m: Mapping[str, Any]) -> str:
             f"{j['rms_error_rad'] * 1e3:8.3f} {j['rms_error_continuous_lsb']:9.2f}"
             + (f" {j['rms_model_error_lsb']:9.2f}" if model_error else "")
         )
+    lines.append(
+        "1 LSB (run), (set.): share of sampling instants with |e| <= 1 LSB over the whole run, "
+        f"and after the settle time ({m.get('settle_s', 0):g} s)"
+    )
     if model_error:
         lines.append(
             "e = r - psi; the law's own figure of merit is y - psi (RMS y-psi), y the output "
