@@ -25,7 +25,7 @@ from rimp_arm.sim import RECORD, Simulator
 def payload_in_forearm(mass: float) -> mujoco.MjModel:
     """The hydraulic arm with the payload a box geom of the forearm."""
     rimp_arm.load_plugin()
-    root = compose("hydraulic", payload_mass=mass)
+    root = compose("rimp1000", payload_mass=mass)
     root.find("body", "payload").remove()
     root.find("equality", "payload_weld").remove()
     root.find("contact", "payload_forearm").remove()
