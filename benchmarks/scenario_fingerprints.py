@@ -5,8 +5,8 @@ not change behaviour prints the same lines before and after:
     python benchmarks/scenario_fingerprints.py > before.txt   # on the old commit
     python benchmarks/scenario_fingerprints.py | diff before.txt -
 
-`--without NAME` leaves the internal NAME out (a change that adds a recorded quantity and
-no physics compares the rest).
+`--without NAME` leaves the internal or the metric NAME out (a change that adds a recorded
+quantity or a reported figure and no physics compares the rest).
 """
 
 from __future__ import annotations
@@ -21,17 +21,18 @@ from rimp_arm.config.scenario import bundled
 WALL = {"wall_time_s", "real_time_factor", "sim_seconds_per_wall_second"}
 
 
-def _clean(x):
+def _clean(x, drop=WALL):
     if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items() if k not in WALL}
+        return {k: _clean(v, drop) for k, v in x.items() if k not in drop}
     if isinstance(x, list):
-        return [_clean(v) for v in x]
+        return [_clean(v, drop) for v in x]
     return x
 
 
 def fingerprint(name: str, without: tuple[str, ...] = ()) -> str:
     res = rimp_arm.run(name)
-    h = hashlib.sha256(json.dumps(_clean(res.metrics), sort_keys=True).encode())
+    metrics = _clean(res.metrics, WALL | set(without))
+    h = hashlib.sha256(json.dumps(metrics, sort_keys=True).encode())
     for a in (
         res.t,
         res.ref,

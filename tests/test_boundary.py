@@ -4,7 +4,6 @@ against runs at a 4x finer step (with the negative control: a cell beyond it dif
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -12,7 +11,6 @@ import pytest
 
 import rimp_arm
 import rimp_arm.model as model_mod
-import rimp_arm.plants.hydraulic.model as hydraulic_model
 from rimp_arm.studies.boundary import RESOLVED_OMEGA_H, boundary_frequency, judge_nyquist
 
 
@@ -72,15 +70,7 @@ def _omega_h(scale: float, kg: float) -> float:
 
 
 def _within(scale: float, monkeypatch, timestep: float | None) -> np.ndarray:
-    if timestep is not None:
-        compiled = hydraulic_model._compiled
-
-        def finer(*a, **k):
-            m = copy.copy(compiled(*a, **k))  # the cached model stays as it is
-            m.opt.timestep = timestep
-            return m
-
-        monkeypatch.setattr(hydraulic_model, "_compiled", finer)
+    step = {} if timestep is None else {"scenario.timestep": timestep}
     r = rimp_arm.run(
         "pressure_drop",
         controller="sampled_proportional",
@@ -88,9 +78,10 @@ def _within(scale: float, monkeypatch, timestep: float | None) -> np.ndarray:
             "plant.actuator_scale": scale,
             "plant.payload_mass": 1e-3,
             **{f"plant.{k}": v for k, v in RIGID.items()},
+            **step,
         },
     )
-    monkeypatch.undo()
+    assert r.metrics["timestep_s"] == (timestep or 1e-3)
     return np.array([r.metrics["joints"][j]["within_1lsb_after_settle"] for j in model_mod.JOINTS])
 
 

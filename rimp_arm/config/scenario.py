@@ -33,6 +33,9 @@ DELETE = object()
 #: the longest run a scenario may ask for (s, about 28 h); the engine computes the reference
 #: a window at a time, and keeps the samples (at most runner.MAX_SAMPLES of them)
 MAX_DURATION_S = 1e5
+#: the physics steps a scenario may declare (s): finer than 1 ms to judge a result's
+#: sensitivity to the step; up to 2 ms (the servo-valve plugin was validated at 1 ms)
+MIN_TIMESTEP_S, MAX_TIMESTEP_S = 1e-5, 2e-3
 #: a run needs this many sampling instants, overall and after [metrics].settle, for its
 #: fractions ("within 1 LSB") to mean something
 MIN_SAMPLES = 4
@@ -136,6 +139,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         # the only random choice of a run: the excitation of `rimp-arm identify`
         "seed": Key(_int(0, 2**63 - 1), "an integer >= 0", 0),
         "nsim": Key(_int(1, 100_000), "an integer in 1..100000", 1),
+        # MuJoCo's step (and the servo-valve plugin's, whose sub-steps shrink with it): a
+        # declared numerical choice, so a verdict's sensitivity to it can be judged
+        "timestep": Key(
+            _num(MIN_TIMESTEP_S, MAX_TIMESTEP_S, strict_lo=False),
+            f"a physics step in s in [{MIN_TIMESTEP_S:g}, {MAX_TIMESTEP_S:g}] that divides "
+            "the sampling period and the event times (default: the model's own, 1 ms)",
+            None,
+        ),
         # a model compiled for the run (rimp_arm.plants.lean): the same trajectories
         "lean": Key(
             lambda v: isinstance(v, bool),
@@ -332,6 +343,22 @@ def load(
         raise _blame_override(exc, str(path), overrides) from None
 
 
+def scenario_timestep(name_or_path: str, overrides: Mapping[str, Any] | None = None) -> float:
+    """The physics step (s) a scenario runs at, read without validating the rest (as
+    `model_name`): `scenario.timestep` (an override first), else its model's own. What
+    drawn event times are rounded to."""
+    given = (overrides or {}).get("scenario.timestep")
+    if given is None:
+        try:
+            text = read_text(resolve(name_or_path))
+            given = tomllib.loads(text).get("scenario", {}).get("timestep")
+        except (ScenarioError, ValueError, OSError, AttributeError):
+            given = None
+    if isinstance(given, int | float) and not isinstance(given, bool) and given > 0:
+        return float(given)
+    return physics_timestep(model_name(name_or_path, overrides))
+
+
 def model_name(name_or_path: str, overrides: Mapping[str, Any] | None = None) -> str:
     """The scenario's [scenario].model (an override first, an alias resolved), read without
     validating the rest: what the physics step of its times depends on. A file that cannot
@@ -427,7 +454,8 @@ def validate(
     _check_window(data, raw, where)
     _check_reference(data, raw, where)
     if timestep is None:
-        timestep = physics_timestep(data["scenario"]["model"])
+        timestep = data["scenario"]["timestep"] or physics_timestep(data["scenario"]["model"])
+    data["scenario"]["timestep"] = float(timestep)
     _check_controller(data, where, timestep)
     PLANTS[data["scenario"]["model"]].check(data, where)
     # the file's order: events.N is the same event in --set, in a batch whose simulations

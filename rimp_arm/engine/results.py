@@ -303,6 +303,7 @@ class Metrics:
             "period_s": ctx.controller.period,
             "nsim": len(sel),
             "encoder_bits": scn["plant"]["encoder_bits"],
+            "timestep_s": ctx.sim.timestep,  # the physics step the run took
             "lsb_rad": float(ctx.lsb_per_sim[sel[0]]),
             "sim_time_s": sim_time,
             "wall_time_s": wall,

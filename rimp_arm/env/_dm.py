@@ -101,10 +101,9 @@ class Environment(dm_env.Environment):
         self.action_mode, self.reward_fn, self.label = action, reward, label
         self._episode: Episode | None = None
         self._result = None
-        from rimp_arm.model import physics_timestep
         from rimp_arm.sim import steps_per_period
 
-        step = physics_timestep(self.scn["scenario"]["model"])
+        step = self.scn["scenario"]["timestep"]
         self.nstep = steps_per_period(self.scn["controller"]["period"], step)
         shape = (self.nstep, 3) if action == "profile" else (3,)
         self.plant = get_plant(self.scn["scenario"]["model"])

@@ -297,8 +297,13 @@ def compile_model(plant: Plant, scn: Mapping[str, Any], hold: str = "rigid") -> 
     so a plant's one-argument `load_model(plant_table)` keeps working."""
     features = plant.features(scn, hold)
     if features.full:
-        return plant.load_model(scn["plant"])
-    return plant.load_model(scn["plant"], features)
+        model = plant.load_model(scn["plant"])
+    else:
+        model = plant.load_model(scn["plant"], features)
+    step = scn["scenario"].get("timestep")
+    if step and step != model.opt.timestep:  # `[scenario] timestep`; load_model gives a copy
+        model.opt.timestep = step
+    return model
 
 
 def get_plant(name: str) -> Plant:

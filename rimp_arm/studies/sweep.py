@@ -643,8 +643,7 @@ def _todo(out: Path, chunks: list[Chunk], resume: bool) -> tuple[Path, list[Chun
 def _points(scenario, controllers, grid, random, samples, seed, overrides):
     """The laws and the sweep points, checked: (controllers, keys, points, sample index)."""
     from rimp_arm.config.options import is_value_list
-    from rimp_arm.config.scenario import model_name
-    from rimp_arm.model import physics_timestep
+    from rimp_arm.config.scenario import scenario_timestep
 
     if isinstance(controllers, str):
         controllers = [controllers]
@@ -659,7 +658,7 @@ def _points(scenario, controllers, grid, random, samples, seed, overrides):
         if not len(values):
             raise _error(f"grid {key}: must be a non-empty list of values")
     # drawn times go onto the physics grid of the scenario's model
-    step = physics_timestep(model_name(scenario, overrides))
+    step = scenario_timestep(scenario, overrides)
     return (ctrls, *sweep_points(dict(grid or {}), rand, samples, seed, step))
 
 

@@ -691,13 +691,12 @@ def family_keys(family: Family) -> list[str]:
 
 def _check_draws(scenario, overrides, law, family: Family, where: _Where, label: str) -> None:
     """Every drawn condition loads (load_batch validates each simulation as a run)."""
-    from rimp_arm.config.scenario import model_name
+    from rimp_arm.config.scenario import scenario_timestep
     from rimp_arm.engine.loading import load_batch
-    from rimp_arm.model import physics_timestep
 
     if not family.factors:
         return
-    draws = family.draw(timestep=physics_timestep(model_name(scenario, overrides)))
+    draws = family.draw(timestep=scenario_timestep(scenario, overrides))
     try:
         load_batch(scenario, overrides, law, draws)
     except ScenarioError as exc:

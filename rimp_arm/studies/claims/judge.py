@@ -231,10 +231,9 @@ def nominal_interval(claim: Claim, res: Any, m: Mapping[str, Any], scn: Any) -> 
 
 
 def _timestep(claim: Claim, overrides: Mapping[str, Any]) -> float:
-    from rimp_arm.config.scenario import model_name
-    from rimp_arm.model import physics_timestep
+    from rimp_arm.config.scenario import scenario_timestep
 
-    return physics_timestep(model_name(claim.scenario, overrides))
+    return scenario_timestep(claim.scenario, overrides)
 
 
 def judge_under(
