@@ -207,7 +207,8 @@ def write_report(
         "(95% interval) | needs | conditions | control |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in results:
+    headline = [r for r in results if not r.declaration.get("variant_of")]
+    for r in headline:
         d, j = r.declaration, r.judgement
         op, x = next(iter(d["threshold"].items()))
         verdict = f"**{r.verdict}**" + (" (quick)" if r.quick else "")
@@ -243,8 +244,9 @@ def write_report(
         "its condition.",
         "",
     ]
+    lines += sensitivity_lines(results)
     by_name = {c.name: c for c in claims}
-    for r in results:
+    for r in headline:
         lines += _claim_lines(r, by_name.get(r.name))
     write_atomic(out / REPORT, lambda tmp: Path(tmp).write_text("\n".join(lines)))
     blob = {
@@ -257,6 +259,52 @@ def write_report(
         "results": [r.to_json() for r in results],
     }
     write_json_atomic(out / VERDICTS, blob)
+
+
+def sensitivity_lines(results: Sequence[ClaimResult]) -> list[str]:
+    """## Sensitivity: per claim with [claim.sensitivity], each declared choice's verdict
+    beside the claim's own, and whether it moved the verdict."""
+    by_parent: dict[str, list[ClaimResult]] = {}
+    for r in results:
+        if parent := r.declaration.get("variant_of"):
+            by_parent.setdefault(parent, []).append(r)
+    if not by_parent:
+        return []
+    own = {r.name: r for r in results if not r.declaration.get("variant_of")}
+    lines = [
+        "## Sensitivity",
+        "",
+        "Each row is the claim judged again with one declared choice changed (its negative "
+        "control is the claim's own, not repeated); **moved** marks a verdict other than "
+        "the claim's.",
+        "",
+        "| claim | choice | value | verdict | nominal (95% interval) | family: passing | moved |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for parent, variants in by_parent.items():
+        head = own.get(parent)
+        if head is not None:
+            lines.append(
+                f"| {parent} | (as declared) | | {head.verdict} | "
+                f"{_interval(head.judgement.nominal)} | {_share(head.judgement.family)} | |"
+            )
+        for r in variants:
+            choice, value = r.declaration["variant"]
+            moved = head is not None and r.verdict != head.verdict
+            lines.append(
+                f"| {parent} | `{choice}` | {value} | {r.verdict} | "
+                f"{_interval(r.judgement.nominal)} | {_share(r.judgement.family)} | "
+                f"{'**moved**' if moved else 'no'} |"
+            )
+    moved = [
+        f"{r.declaration['variant'][0]} = {r.declaration['variant'][1]}"
+        for rs in by_parent.values()
+        for r in rs
+        if r.declaration["variant_of"] in own
+        and r.verdict != own[r.declaration["variant_of"]].verdict
+    ]
+    lines += ["", f"Choices that move a verdict: {', '.join(moved) if moved else 'none'}.", ""]
+    return lines
 
 
 def _claim_lines(r: ClaimResult, claim: Claim | None) -> list[str]:

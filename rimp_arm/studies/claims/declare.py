@@ -31,6 +31,16 @@ A claims file holds one or more `[[claim]]` tables::
     "events.0.scale" = [0.75, 0.85]
     [claim.control]                 # the negative control: the claim must FAIL under it
     law = "classical_p"             # the law replaced, and/or --set keys
+    [claim.sensitivity]             # each value: the claim judged again with that one choice
+    "plant.encoder_bits" = [11, 13] # a --set key (not one of the family's)
+    "scenario.timestep" = [5e-4, 2.5e-4]
+    at_least = [0.90, 0.99]         # the threshold, window, family_share
+    window = ["run"]
+    gain_factor = [0.5, 2.0]        # the law's plant-following gains x factor
+
+A sensitivity variant is a claim of its own (name "NAME [choice = value]", its control
+left out), judged and kept like one, and reported beside its claim: which declared choice
+moves the verdict.
 
 Every refusal is a ScenarioError naming the file, the claim, the key and what is allowed.
 """
@@ -76,8 +86,15 @@ ENGINE_ALIASES = {
 CLAIM_KEYS = (
     "name", "law", "scenario", "statistic", "window", "event", "at_least", "at_most",
     "conditions", "family_share", "seed", "overrides", "family", "control", "quote", "source",
-    "kind",
+    "kind", "sensitivity",
 )  # fmt: skip
+#: the choices a [claim.sensitivity] table may vary beside --set keys: the claim's own keys
+#: (the threshold, the window, the share) and `gain_factor`, a factor on the law's gains
+#: that follow the plant (`Param.tune_scale`: K_p of (24), (22), K_p0 of (25), K of the
+#: classical P), as the tuner scales them
+SENSITIVITY_CLAIM_KEYS = ("at_least", "at_most", "window", "family_share", "gain_factor")
+#: the most variants a claim may declare (each is judged as a claim of its own)
+MAX_VARIANTS = 64
 KINDS = ("paper", "observation")
 #: how many held-out conditions when `conditions` is not given (issue 28: at least 32)
 DEFAULT_CONDITIONS = 32
@@ -214,6 +231,9 @@ class Claim:
     file: str = ""
     index: int = 0
     notes: tuple[str, ...] = ()
+    #: a sensitivity variant: the claim it varies, and (choice, value) as declared
+    variant_of: str = ""
+    variant: tuple[str, str] = ()
 
     @property
     def seed(self) -> int:
@@ -243,7 +263,11 @@ class Claim:
             "quote": self.quote,
             "source": self.source,
             "kind": self.kind,
-        }
+        } | (
+            {"variant_of": self.variant_of, "variant": list(self.variant)}
+            if self.variant_of
+            else {}
+        )
 
     def key(self, quick: bool) -> str:
         """A hash of everything the claim's result depends on: the declaration, the
@@ -346,9 +370,14 @@ def parse_claims(path: str | Path) -> list[Claim]:
     between the simulations of a run and both bounds load): the claims, or the first
     ScenarioError (naming the file, the claim and the key)."""
     p = Path(path)
-    claims = [parse_claim(raw, p, i) for i, raw in enumerate(read_claims_file(p))]
+    claims = []
+    for i, raw in enumerate(read_claims_file(p)):
+        claim = parse_claim(raw, p, i)
+        claims += [claim, *sensitivity_variants(raw, claim, p, i)]
     seen: dict[str, int] = {}
     for c in claims:
+        if c.variant_of:
+            continue
         if c.name in seen:
             raise ScenarioError(
                 f"{p}: [[claim]] {c.index + 1}: name: {c.name!r} is also the name of "
@@ -430,6 +459,87 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
         index=index,
         notes=tuple(notes),
     )
+
+
+def sensitivity_variants(
+    raw: Mapping[str, Any], claim: Claim, path: Path, index: int
+) -> list[Claim]:
+    """The claim's [claim.sensitivity] variants, each parsed (and so checked) as a claim of
+    its own: the declaration with one choice changed, its control left out."""
+    table = raw.get("sensitivity")
+    if table is None:
+        return []
+    where = _Where(path, index, claim.name)
+    if not isinstance(table, dict) or not table:
+        raise where.error(
+            "[claim.sensitivity]", "a table of choice = [values] (a --set key, or one of "
+            + ", ".join(SENSITIVITY_CLAIM_KEYS) + ")", table,
+        )  # fmt: skip
+    table = _flat(table)
+    family = {f.key for f in claim.family.factors}
+    out: list[Claim] = []
+    for choice, values in table.items():
+        label = f"[claim.sensitivity].{choice}"
+        if not isinstance(values, list) or not values:
+            raise where.error(label, "a non-empty list of the values to judge the claim at", values)
+        if choice in family:
+            raise where.error(
+                label, "a key the family does not draw (the family varies it already)", choice
+            )
+        if "." not in choice and choice not in SENSITIVITY_CLAIM_KEYS:
+            raise where.error(
+                label, "a --set key (section.key) or one of " + ", ".join(SENSITIVITY_CLAIM_KEYS),
+                choice, got=False,
+            )  # fmt: skip
+        for value in values:
+            variant = {k: v for k, v in raw.items() if k not in ("sensitivity", "control")}
+            variant["name"] = f"{claim.name} [{choice} = {_shown(value)}]"
+            overrides = dict(_flat(raw.get("overrides", {})) if isinstance(
+                raw.get("overrides", {}), dict) else {})  # fmt: skip
+            if choice == "gain_factor":
+                if not _num(value) or not 0.0 < value <= 100.0:
+                    raise where.error(label, "factors in (0, 100] on the law's gains", value)
+                overrides |= _scaled_gains(claim, value, where, label)
+            elif choice in ("at_least", "at_most"):
+                variant.pop("at_least", None)
+                variant.pop("at_most", None)
+                variant[choice] = value
+            elif "." in choice:
+                overrides[choice] = value
+            else:
+                variant[choice] = value
+            variant["overrides"] = overrides
+            try:
+                v = parse_claim(variant, path, index)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{where}: {label} = {_shown(value)}: {exc}") from None
+            out.append(
+                _replace(v, variant_of=claim.name, variant=(choice, _shown(value)), control=None)
+            )
+    if len(out) > MAX_VARIANTS:
+        raise where.error("[claim.sensitivity]", f"at most {MAX_VARIANTS} values in all", len(out))
+    return out
+
+
+def _replace(claim: Claim, **changes: Any) -> Claim:
+    import dataclasses
+
+    return dataclasses.replace(claim, **changes)
+
+
+def _scaled_gains(claim: Claim, factor: float, where: _Where, label: str) -> dict[str, Any]:
+    """`controller.<gain>` overrides: the law's plant-following gains (`Param.tune_scale`),
+    as a run of the claim's scenario resolves them, times factor."""
+    from rimp_arm.controllers import REGISTRY
+    from rimp_arm.studies.tune import defaults
+
+    gains = [k for k, p in REGISTRY[claim.law].params.items() if p.tune_scale]
+    if not gains:
+        raise where.error(
+            label, f"a law with gains that follow the plant ({claim.law} has none)", claim.law
+        )
+    base = defaults(claim.scenario, claim.law, claim.overrides)
+    return {f"controller.{k}": [factor * x for x in base[k]] for k in gains}
 
 
 def _law(raw: Mapping[str, Any], where: _Where, key: str = "law") -> str:

@@ -1,0 +1,129 @@
+"""[claim.sensitivity]: which declared choice moves a claim's verdict (issue 28, item 3).
+
+Each value is the claim judged again with that one choice changed; the report puts the
+verdicts side by side and marks the ones that moved. The checks: the variants carry
+exactly the declared change (gain factors against the law's resolved defaults, computed
+here independently), refusals name the choice, and on a judged file a choice built to
+move the verdict is marked moved while one built not to is not (its negative control)."""
+
+import json
+import textwrap
+
+import pytest
+
+from rimp_arm.errors import ScenarioError
+from rimp_arm.studies.claims.command import judge_file
+from rimp_arm.studies.claims.declare import parse_claims
+
+HEAD = """
+[[claim]]
+name = "fixed gain keeps half the instants within 1 LSB"
+law = "fixed_p"
+scenario = "pressure_drop"
+statistic = "within_1lsb"
+at_least = 0.5
+conditions = 4
+overrides = { "scenario.duration" = 6.0 }
+[claim.family]
+"plant.payload_mass" = [0.0, 40.0]
+[claim.control]
+law = "classical_p"
+"""
+
+
+def _write(tmp_path, sensitivity: str, head: str = HEAD):
+    p = tmp_path / "claims.toml"
+    p.write_text(textwrap.dedent(head) + "[claim.sensitivity]\n" + textwrap.dedent(sensitivity))
+    return p
+
+
+def test_each_value_is_the_claim_with_that_one_choice(tmp_path):
+    from rimp_arm.engine.bank import make_controller
+    from rimp_arm.engine.loading import load_for_run
+
+    p = _write(
+        tmp_path,
+        """
+        "plant.encoder_bits" = [11, 13]
+        at_least = [0.4]
+        window = ["run"]
+        gain_factor = [0.5]
+        """,
+    )
+    head, *variants = parse_claims(p)
+    assert head.control is not None and not head.variant_of
+    assert [v.variant for v in variants] == [
+        ("plant.encoder_bits", "11"),
+        ("plant.encoder_bits", "13"),
+        ("at_least", "0.4"),
+        ("window", "'run'"),
+        ("gain_factor", "0.5"),
+    ]
+    assert all(v.variant_of == head.name and v.control is None for v in variants)
+    assert all(v.family == head.family and v.scenario == head.scenario for v in variants)
+    bits11, bits13, thr, win, gain = variants
+    assert bits11.overrides == {"scenario.duration": 6.0, "plant.encoder_bits": 11}
+    assert bits13.overrides["plant.encoder_bits"] == 13
+    assert thr.threshold.value == 0.4 and thr.overrides == head.overrides
+    assert win.statistic.window == "run" and head.statistic.window == "after_settle"
+    # the gain factor on the gains a run resolves for the law on this arm (the plant's 1/g)
+    law = make_controller(load_for_run("pressure_drop", {"scenario.duration": 6.0}, "fixed_p"), 1)
+    kp = [float(x) for x in law.values["kp"]]
+    assert gain.overrides["controller.kp"] == pytest.approx([0.5 * x for x in kp], rel=1e-12)
+    assert len({c.key(False) for c in [head, *variants]}) == 6  # each judged and kept apart
+
+
+@pytest.mark.parametrize(
+    "sensitivity, says",
+    [
+        ('"plant.payload_mass" = [10.0]', "the family does not draw"),
+        ("foo = [1]", "a --set key (section.key) or one of"),
+        ('"plant.encoder_bits" = []', "a non-empty list"),
+        ('"plant.encoder_bits" = 11', "a non-empty list"),
+        ('"plant.encoder_bits" = [100]', "[claim.sensitivity].plant.encoder_bits = 100"),
+        ("gain_factor = [0.0]", "factors in (0, 100]"),
+        ('window = ["sometimes"]', "window"),
+    ],
+)
+def test_a_bad_choice_is_refused_naming_it(tmp_path, sensitivity, says):
+    with pytest.raises(ScenarioError) as exc:
+        parse_claims(_write(tmp_path, sensitivity))
+    assert "claims.toml" in str(exc.value) and says in str(exc.value)
+
+
+def test_a_law_without_plant_following_gains_has_no_gain_factor(tmp_path):
+    head = (
+        HEAD.replace('law = "fixed_p"', 'law = "mrac_spr"')
+        .replace('"pressure_drop"', '"electric_waist_swing"')
+        .replace('"plant.payload_mass" = [0.0, 40.0]', '"plant.payload_mass" = [0.5, 2.5]')
+    )
+    head = head.replace('law = "classical_p"', 'law = "pd_fixed"')
+    with pytest.raises(ScenarioError, match="gains that follow the plant"):
+        parse_claims(_write(tmp_path, "gain_factor = [2.0]", head))
+
+
+def test_the_report_marks_the_choice_that_moves_the_verdict(tmp_path):
+    """Fixed gain (24) keeps >= 50 % of instants within 1 LSB after settle (81 % worst joint
+    at the nominal gain): 4 of 4 conditions pass, too few for HOLDS, so UNDECIDED. At half
+    the gain it keeps 15 %: FAILS, moved. A threshold of 0.4 keeps it UNDECIDED: not moved
+    (the negative control of the mark)."""
+    p = _write(tmp_path, "gain_factor = [0.5]\nat_least = [0.4]\n")
+    results = judge_file(p, tmp_path / "out")
+    verdicts = {r.name: r.verdict for r in results}
+    name = "fixed gain keeps half the instants within 1 LSB"
+    assert verdicts == {
+        name: "UNDECIDED",
+        f"{name} [gain_factor = 0.5]": "FAILS",
+        f"{name} [at_least = 0.4]": "UNDECIDED",
+    }
+    report = (tmp_path / "out" / "report.md").read_text()
+    section = report.split("## Sensitivity")[1].split("\n## ")[0]
+    assert "| `gain_factor` | 0.5 | FAILS |" in section and "**moved** |" in section
+    assert "| `at_least` | 0.4 | UNDECIDED |" in section
+    assert section.count("**moved**") == 1 + 1  # the legend's and the one row's
+    assert "Choices that move a verdict: gain_factor = 0.5." in section
+    # the verdicts table lists the claim once; the variants are in verdicts.json
+    table = report.split("## Verdicts")[1].split("## How to read")[0]
+    assert table.count(name) == 1
+    blob = json.loads((tmp_path / "out" / "verdicts.json").read_text())
+    assert len(blob["results"]) == 3
