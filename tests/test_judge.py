@@ -609,6 +609,21 @@ def test_the_worst_joint_needs_every_joint():
     assert np.isnan(worst("at_least", [])[0])
 
 
+def test_the_after_settle_window_needs_min_samples_instants():
+    """As the engine (`Metrics.metrics`: fewer than MIN_SAMPLES instants after settle, no
+    window): exactly MIN_SAMPLES instants after [metrics].settle are a window, one fewer none."""
+    from types import SimpleNamespace
+
+    from rimp_arm.config.scenario import MIN_SAMPLES
+    from rimp_arm.studies.claims.judge import window_mask
+
+    t = np.round(np.arange(1, 21) * 0.05, 10)
+    stat = SimpleNamespace(window="after_settle", event=0)
+    for n, want in ((MIN_SAMPLES, MIN_SAMPLES), (MIN_SAMPLES - 1, 0)):
+        scn = {"metrics": {"settle": float(t[-n - 1]), "window": 2.0}, "events": []}
+        assert window_mask(stat, t, scn).sum() == want
+
+
 def test_the_event_windows_and_within_one_lsb_include_their_bounds():
     from types import SimpleNamespace
 

@@ -84,9 +84,10 @@ def test_prefilter_makes_the_reference_model_follow_r(prefilter, lag_max):
 
 
 def _run(e_lsb, t_end: float = 8.0, kp=None, tool=1.0, lsb=1e-3) -> RunResult:
-    """A run whose model-following error is e_lsb(t) (LSB) on every joint."""
+    """A run whose model-following error is e_lsb(t) (LSB): (K,) on every joint, or (K, 3)."""
     t = np.arange(1, int(t_end * 1000) + 1) * 1e-3
-    e = np.asarray(e_lsb(t), float)[:, None].repeat(3, 1)
+    e = np.asarray(e_lsb(t), float)
+    e = e[:, None].repeat(3, 1) if e.ndim == 1 else e
     psi = np.zeros((1, t.size, 3))
     joints = {j: {"rms_error_lsb": 1.0, "saturation_fraction": 0.0} for j in JOINTS}
     metrics = {"lsb_rad": lsb, "diverged": False, "lost_tracking": False,
@@ -167,6 +168,7 @@ def test_c2_holds_only_within_25_percent_of_computed_torque(monkeypatch):
         return r3._claim_c2(done, {"painting line": line})[0]["holds"]
 
     assert verdict(1.2) and not verdict(1.3)
+    assert verdict(1.25)  # "within 25 %": exactly 25 % over is within
 
 
 def test_b_holds_only_when_dubowsky_is_worse_on_two_joints(monkeypatch):
@@ -208,3 +210,148 @@ def test_d_holds_only_when_the_other_plants_law_does_worse():
             ("d", "ele4"): _run(lambda t: np.zeros_like(t), tool=100.0)}  # fmt: skip
     decomp = {lab: {"tool_prefilter": 13.0} for lab in r3.ADAPTIVE}
     assert r3._claims_d(done, decomp)[0]["holds"]
+
+
+def test_a2_holds_at_exactly_twice_the_spr_error():
+    """(a2) "at least 2x the SPR one": a non-SPR late RMS e of exactly 2x holds."""
+    d = {("a2", n): _run(lambda t: np.ones_like(t), lsb=1.0) for n in r3.H_PAIRS}
+    d["a2", "non-SPR [1, 0.002]"] = _run(lambda t: np.where(t > 3.5, 2.0, 1.0), lsb=1.0)
+    spr, bad = (r3._early_late(d["a2", n])[1] for n in ("SPR [1, 0.1]", "non-SPR [1, 0.002]"))
+    assert bad == 2.0 * spr  # the constructed case is at equality
+    assert r3._claim_a2(d)["holds"]
+
+
+def test_d_an_equal_tool_path_is_not_worse():
+    """(d1), (d2) "does worse": the foreign law's tool path equal to the other's is not
+    worse, and neither is a lost run beside another lost run (inf against inf)."""
+
+    def verdicts(hyd4, sec4, ele4, best):
+        done = {("d", k): _run(lambda t: np.zeros_like(t), tool=v)
+                for k, v in (("hyd4", hyd4), ("sec4", sec4), ("ele4", ele4))}  # fmt: skip
+        decomp = {lab: {"tool_prefilter": best} for lab in r3.ADAPTIVE}
+        return [c["holds"] for c in r3._claims_d(done, decomp)]
+
+    assert verdicts(1.5, 1.5, 13.0, 13.0) == [False, False]
+    assert verdicts(1.5 + 1e-9, 1.5, 13.0 + 1e-9, 13.0) == [True, True]
+    lost = _run(lambda t: np.zeros_like(t), tool=1.0)
+    lost.metrics["lost_tracking"] = True
+    done = {("d", k): lost for k in ("hyd4", "sec4", "ele4")}
+    decomp = {lab: {"tool_prefilter": r3._tool(lost)} for lab in r3.ADAPTIVE}
+    assert [c["holds"] for c in r3._claims_d(done, decomp)] == [False, False]
+
+
+#: (b)'s constructed grid. Nominal runs: RMS e after the first second per gain, so that the
+#: tuned pair is c = 300, q0 = 0.01 (neither grid's first value). Pick-up runs: RMS e per
+#: joint over the second after the grip (1 LSB elsewhere): at the tuned pair (12)-(13) is
+#: worse on exactly 2 of 3 joints; at any other gain of either law it is worse on none.
+_B_NOMINAL = {("c", 100.0): 2.0, ("c", 300.0): 1.0, ("c", 1000.0): 3.0,
+              ("q0", 0.001): 3.0, ("q0", 0.003): 2.0, ("q0", 0.01): 1.0}  # fmt: skip
+_B_AFTER = {("c", 100.0): [100.0] * 3, ("c", 300.0): [5.0] * 3, ("c", 1000.0): [100.0] * 3,
+            ("q0", 0.001): [0.1] * 3, ("q0", 0.003): [5.0, 5.0, 0.1],
+            ("q0", 0.01): [6.0, 6.0, 4.0]}  # fmt: skip
+
+
+def _b_done(after=None, transient: float = 1e3):
+    """`done` as `_unbatch` makes it of the batched jobs, with other claims' runs beside
+    (b)'s: gain v's nominal run has RMS e _B_NOMINAL[v] after the first second, and over
+    (0, 1] 0, or `transient` for the tuned pair; its pick-up run (the grip at t = 2 s) has
+    {**_B_AFTER, **after}[v] per joint over (2, 3], 1 LSB elsewhere."""
+    after = {**_B_AFTER, **(after or {})}
+    one = _run(lambda t: np.ones_like(t), t_end=7.0)
+    raw = {"a2": [one] * len(r3.H_PAIRS), ("a1", "shipped"): one, ("d", "hyd4"): one,
+           ("c", "pick-up 4 kg", r3.ADAPTIVE[0]): one}  # fmt: skip
+    for key, grid in (("c", r3.C_GRID), ("q0", r3.Q0_GRID)):
+        sims = []
+        for v in grid:
+            lv, tr = _B_NOMINAL[key, v], (transient if v in (300.0, 0.01) else 0.0)
+            grip = np.array(after[key, v])
+            sims += [
+                _run(lambda t, lv=lv, tr=tr: np.where(t <= 1.0, tr, lv), t_end=7.0),
+                _run(lambda t, a=grip: np.where(((t > 2) & (t <= 3))[:, None], a, 1.0), t_end=7.0),
+            ]
+        raw["b", key] = sims
+    return r3._unbatch(raw)
+
+
+def test_b_judges_each_law_at_its_gain_tuned_on_the_nominal_path():
+    """(b) compares the laws at the gains with the least nominal RMS e after the first
+    second (a transient over (0, 1], the sample at t = 1 s included, does not count), here
+    c = 300 and q0 = 0.01; there (12)-(13) is worse on exactly 2 of 3 joints: "at least 2 of
+    3" holds. Any other gain of either law, and one joint fewer, make it fail."""
+    claim, _ = r3._claim_b(_b_done())
+    assert claim["holds"]
+    assert "c = 300, q0 = 0.01 (" in claim["evidence"]
+    assert "(12)-(13) worse on 2 of 3 joints" in claim["evidence"]
+    assert not r3._claim_b(_b_done({("q0", 0.01): [6.0, 4.0, 4.0]}))[0]["holds"]
+
+
+def test_b_counts_only_joints_where_dubowsky_is_strictly_worse():
+    """(b) "a larger RMS e on at least 2 of 3 joints": an equal RMS e is not larger."""
+    assert not r3._claim_b(_b_done({("q0", 0.01): [6.0, 5.0, 5.0]}))[0]["holds"]
+    assert r3._claim_b(_b_done({("q0", 0.01): [6.0, 6.0, 5.0]}))[0]["holds"]
+
+
+def test_b_grid_counts_the_joints_where_dubowsky_is_worse():
+    """(b)'s table over c x q0: cell (c, q0) is the number of joints on which (12)-(13) at
+    q0 has a strictly larger RMS e after the grip than (16)+(19) at c (5 against 5 is not
+    worse), and the evidence counts the pairings with at least 2 (2 of 3 counts), by hand."""
+    claim, grid = r3._claim_b(_b_done())
+    assert grid == [
+        "| (16)+(19) c \\ (12)-(13) q0 | 0.001 | 0.003 | 0.01 |",
+        "|---|---|---|---|",
+        "| 100 | 0/3 | 0/3 | 0/3 |",
+        "| 300 | 0/3 | 0/3 | 2/3 |",
+        "| 1000 | 0/3 | 0/3 | 0/3 |",
+    ]
+    assert claim["evidence"].endswith("at least 2 joints in 1 of 9 pairings")
+
+
+def _c_runs(first, fixed=lambda t: np.ones_like(t)):
+    """(c)'s runs, a path per entry of `first`: on path p ADAPTIVE[0]'s model-following
+    error first[p] (per joint, or a function of t), every other adaptive law's 0.5 LSB,
+    fixed (6)'s fixed(t); LSB = 1 rad, so that the RMS figures are exact."""
+
+    def run(e):
+        return _run(e if callable(e) else lambda t: np.tile(np.asarray(e, float), (t.size, 1)),
+                    lsb=1.0)  # fmt: skip
+
+    runs = {}
+    for p, e in enumerate(first):
+        by = {lab: run([0.5] * 3) for lab in r3.ADAPTIVE}
+        by[r3.ADAPTIVE[0]], by["(6) fixed gains"] = run(e), run(fixed)
+        runs[f"path {p}"] = by
+    return runs
+
+
+def test_c_most_joints_x_paths_means_more_than_half():
+    """(c) "better on most joints x paths": better on 4 of 6 holds; on 3 of 6 fails, the
+    other 3 worse (within 1.5x) or exactly as good as fixed (6) (a law that never adapts
+    from the same K(0) is fixed (6): a ratio of 1 is not better)."""
+    law = r3.ADAPTIVE[0]
+    claim, per_law = r3._claim_c(_c_runs([[0.5] * 3, [0.5, 1.2, 1.2]]))
+    assert claim["holds"] and per_law[law][:2] == (4, 6)
+    claim, per_law = r3._claim_c(_c_runs([[0.5] * 3, [1.2] * 3]))
+    assert not claim["holds"] and per_law[law][:2] == (3, 6)
+    claim, per_law = r3._claim_c(_c_runs([[0.5] * 3, [1.0] * 3]))
+    assert not claim["holds"] and per_law[law] == (3, 6, 1.0)
+
+
+def test_c_exactly_the_limit_worse_holds():
+    """(c) "nowhere more than 1.5x worse": exactly 1.5x is not more; 1.515x fails."""
+    claim, per_law = r3._claim_c(_c_runs([[0.5] * 3, [0.5] * 3, [0.5, 0.5, 1.5]]))
+    assert per_law[r3.ADAPTIVE[0]] == (8, 9, 1.5) and claim["holds"]
+    assert not r3._claim_c(_c_runs([[0.5] * 3, [0.5] * 3, [0.5, 0.5, 1.515]]))[0]["holds"]
+
+
+def test_c_leaves_the_first_second_out():
+    """(c) compares RMS e after the first second: a start-up transient over (0, 1] (the
+    first second as section 3's windows (a, b] take it, the sample at t = 1 s in it) does not
+    count, however large, in fixed (6)'s run or in an adaptive law's."""
+    law = r3.ADAPTIVE[0]
+    # fixed (6) with the transient, the law 1.2x worse after 1 s on every joint: fails
+    fixed = lambda t: np.where(t <= 1.0, 1e6, 1.0)  # noqa: E731
+    claim, per_law = r3._claim_c(_c_runs([[1.2] * 3] * 2, fixed=fixed))
+    assert not claim["holds"] and per_law[law] == (0, 6, pytest.approx(1.2))
+    # the law with the transient, 2x better after 1 s: holds
+    claim, per_law = r3._claim_c(_c_runs([lambda t: np.where(t <= 1.0, 1e6, 0.5)] * 2))
+    assert claim["holds"] and per_law[law] == (6, 6, 0.5)
