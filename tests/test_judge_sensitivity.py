@@ -127,3 +127,27 @@ def test_the_report_marks_the_choice_that_moves_the_verdict(tmp_path):
     assert table.count(name) == 1
     blob = json.loads((tmp_path / "out" / "verdicts.json").read_text())
     assert len(blob["results"]) == 3
+
+
+def test_the_controls_runs_leave_out_parameters_its_law_does_not_have(tmp_path):
+    """A claim about law (ii) as printed (literal_sign) with the fixed gain as its control:
+    the fixed gain has no literal_sign, so its runs leave it out, saying so; the other keys
+    and the control's own stay."""
+    from rimp_arm.studies.claims.declare import control_overrides
+
+    over = {"controller.literal_sign": True, "controller.kp": [1, 2, 3], "metrics.window": 3.0}
+    assert control_overrides(over, {"plant.encoder_bits": 11}, "fixed_p") == {
+        "controller.kp": [1, 2, 3],
+        "metrics.window": 3.0,
+        "plant.encoder_bits": 11,
+    }
+    assert control_overrides(over, {}, "sampled_proportional") == over  # all its own
+    head = HEAD.replace('law = "fixed_p"', 'law = "sampled_proportional"', 1).replace(
+        'overrides = { "scenario.duration" = 6.0 }',
+        'overrides = { "scenario.duration" = 6.0, "controller.literal_sign" = true }',
+    ).replace('law = "classical_p"', 'law = "fixed_p"')
+    p = tmp_path / "claims.toml"
+    p.write_text(textwrap.dedent(head))
+    (claim,) = parse_claims(p)
+    assert claim.control.law == "fixed_p"
+    assert any("has no controller.literal_sign" in n for n in claim.notes)

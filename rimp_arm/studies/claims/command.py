@@ -50,7 +50,9 @@ def judge_file(
     from rimp_arm.studies.claims.judge import conditions, judge_claim, load_result, result_path
 
     echo = echo or (lambda s: None)
-    path, out = Path(path), Path(out)
+    from rimp_arm.studies.claims.declare import resolve_claims
+
+    path, out = resolve_claims(path), Path(out)
     claims = parse_claims(path)
     check_out(out, resume, overwrite)
     folder = _start(out, overwrite)
@@ -422,7 +424,12 @@ def add_parsers(sub) -> None:
         "judge declared claims about a law: nominal interval, held-out family, verdict",
         "rimp-arm judge my_claims.toml --out out/judge --quick",
     )
-    j.add_argument("file", metavar="FILE.toml", help="a claims file ([[claim]] tables)")
+    j.add_argument(
+        "file",
+        metavar="FILE.toml",
+        help="a claims file ([[claim]] tables), or a bundled one by name: "
+        "section4 (the paper's section-4 claims), plant_terms",
+    )
     j.add_argument("--out", default="out/judge", help="report directory")
     j.add_argument(
         "--quick",

@@ -328,6 +328,27 @@ class _Where:
         return ScenarioError(f"{self}: {key}: must be {allowed}{tail}")
 
 
+def bundled_claims() -> dict[str, Path]:
+    """The bundled claims files (`scenarios/claims/`), by name."""
+    from rimp_arm.config.scenario import SCENARIOS_DIR
+
+    return {p.stem: p for p in sorted((SCENARIOS_DIR / "claims").glob("*.toml"))}
+
+
+def resolve_claims(name_or_path: str | Path) -> Path:
+    """A claims file: a path, or the name of a bundled one (`rimp-arm judge section4`)."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    found = bundled_claims().get(str(name_or_path))
+    if found is None:
+        raise ScenarioError(
+            f"{name_or_path}: no such claims file, and no bundled claims of that name; "
+            f"bundled: {', '.join(bundled_claims()) or '(none)'}"
+        )
+    return found
+
+
 def read_claims_file(path: str | Path) -> list[dict[str, Any]]:
     """The [[claim]] tables of a claims file (TOML), unchecked; ScenarioError for a file
     that is missing, not UTF-8, not TOML, or without [[claim]] tables."""
@@ -508,6 +529,8 @@ def sensitivity_variants(
                 overrides[choice] = value
             else:
                 variant[choice] = value
+                if choice == "window" and not str(value).endswith("_event"):
+                    variant.pop("event", None)  # an event window's event, not this one's
             variant["overrides"] = overrides
             try:
                 v = parse_claim(variant, path, index)
@@ -789,10 +812,32 @@ def _control(raw, where, scenario, overrides, law, family, notes) -> Control | N
             )
     if ctrl_law is None and not over:
         raise where.error("[claim.control]", "a law or a --set key that changes the claim", raw)
-    merged = {**overrides, **over}
+    merged = control_overrides(overrides, over, ctrl_law or law)
+    dropped = sorted(set(overrides) - set(merged))
+    if dropped:
+        notes.append(
+            f"the control's law {ctrl_law} has no {', '.join(dropped)}: left out of its runs "
+            "(as `--controller` drops parameters the new law does not have)"
+        )
     _load(scenario, merged, ctrl_law or law, where, "[claim.control]")
     _check_draws(scenario, merged, ctrl_law or law, family, where, "[claim.control]")
     return Control(ctrl_law, over)
+
+
+def control_overrides(
+    overrides: Mapping[str, Any], control: Mapping[str, Any], law: str
+) -> dict[str, Any]:
+    """The control's runs' --set keys: the claim's, less the `controller.` parameters the
+    control's law does not have, then the control's own."""
+    from rimp_arm.controllers import REGISTRY
+
+    params = REGISTRY[law].params
+    kept = {
+        k: v
+        for k, v in overrides.items()
+        if not k.startswith("controller.") or k.split(".", 1)[1] in params
+    }
+    return {**kept, **control}
 
 
 def family_keys(family: Family) -> list[str]:

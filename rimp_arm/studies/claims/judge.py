@@ -314,8 +314,10 @@ def judge_claim(claim: Claim, quick: bool = False, echo: Echo | None = None) -> 
     main = judge_under(claim, claim.law, claim.overrides, n, echo, "")
     control = None
     if claim.control is not None:
+        from rimp_arm.studies.claims.declare import control_overrides
+
         c = claim.control
-        over = {**claim.overrides, **c.overrides}
+        over = control_overrides(claim.overrides, c.overrides, c.law or claim.law)
         control = judge_under(claim, c.law or claim.law, over, n, echo, "control ")
     verdict, reason = stats.with_control(main.verdict, control.verdict if control else None)  # type: ignore[arg-type]
     notes = list(claim.notes)
