@@ -285,6 +285,27 @@ def test_b_judges_each_law_at_its_gain_tuned_on_the_nominal_path():
     assert not r3._claim_b(_b_done({("q0", 0.01): [6.0, 4.0, 4.0]}))[0]["holds"]
 
 
+def _spoil(done, key, part):
+    """The run of gain `key` on `part` ("nominal" or "pick-up") diverged: NaN errors from
+    the grip on, as the engine leaves a frozen simulation's samples."""
+    (k,) = [k for k in done if k[0] == "b" and k[1:3] == key and k[3] == part]
+    r = done[k]
+    r.metrics["diverged"] = True
+    r.internals["y"][0][r.t > 2.0] = np.nan
+    return done
+
+
+def test_b_counts_a_diverged_run_as_infinitely_bad():
+    """A (12)-(13) run that diverged after the grip is worse on every joint (holds), not a
+    NaN that compares as not worse; a gain whose nominal run diverged is never the tuned
+    one (c = 100, the grid's first, would be kept by `min` on a NaN)."""
+    done = _spoil(_b_done({("q0", 0.01): [4.0, 4.0, 4.0]}), ("q0", 0.01), "pick-up")
+    claim, _ = r3._claim_b(done)
+    assert claim["holds"] and "(12)-(13) worse on 3 of 3 joints" in claim["evidence"]
+    claim, _ = r3._claim_b(_spoil(_b_done(), ("c", 100.0), "nominal"))
+    assert "c = 300, q0 = 0.01 (" in claim["evidence"]
+
+
 def test_b_counts_only_joints_where_dubowsky_is_strictly_worse():
     """(b) "a larger RMS e on at least 2 of 3 joints": an equal RMS e is not larger."""
     assert not r3._claim_b(_b_done({("q0", 0.01): [6.0, 5.0, 5.0]}))[0]["holds"]

@@ -347,11 +347,15 @@ def _claim_b(done) -> tuple[dict[str, Any], list[str]]:
     """(b) after a sudden heavy pick-up, (12)-(13) recovers more slowly than (16)+(19): the
     grid c x q0, each law tuned on the nominal (empty) path, judged at the tuned pair."""
     t_pick = next(e["t"] for e in load_for_run(PATHS3["pick-up 4 kg"], {}, None)["events"])
+    # a run that diverged or lost tracking is infinitely bad, never a NaN that reads as
+    # neither worse nor better (and that `min` would keep as the tuned gain)
     after = {
-        k[1:3]: _rms_after(r, t_pick) for k, r in done.items() if k[0] == "b" and k[3] == "pick-up"
+        k[1:3]: np.full(3, np.inf) if _bad(r) else _rms_after(r, t_pick)
+        for k, r in done.items()
+        if k[0] == "b" and k[3] == "pick-up"
     }
     nominal = {
-        k[1:3]: float(np.mean(sig.rms(model_error(r)[r.t > 1.0])))
+        k[1:3]: np.inf if _bad(r) else float(np.mean(sig.rms(model_error(r)[r.t > 1.0])))
         for k, r in done.items()
         if k[0] == "b" and k[3] == "nominal"
     }
