@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rimp_arm.config.laws import is_file_law, resolve_law
 from rimp_arm.controllers import REGISTRY, validate_params
 from rimp_arm.errors import ScenarioError
 from rimp_arm.model import DEFAULT_VARIANT, physics_timestep
@@ -204,7 +205,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "speed": Key(_num(0.0, MAX_SPEED_M_S), "a peak tool speed in m/s in (0, 5]", None),
     },
     "controller": {
-        "name": Key(_member(REGISTRY), " | ".join(f'"{n}"' for n in REGISTRY), required=True),
+        "name": Key(
+            lambda v: isinstance(v, str) and (v in REGISTRY or is_file_law(v)),
+            " | ".join(f'"{n}"' for n in REGISTRY) + ', or a law of your own: "PATH.py" or '
+            '"PATH.py:ClassName"',
+            required=True,
+        ),
         "period": Key(
             _num(0.0, 10.0), "a sampling period in s in (0, 10] (a multiple of the timestep)", None
         ),
@@ -570,7 +576,7 @@ def _check_reference(data: dict[str, Any], raw: dict[str, Any], where: str) -> N
 def _check_controller(data: dict[str, Any], where: str, timestep: float) -> None:
     """The law's parameters, its plant and period, its preview, and enough samples."""
     ctrl, ref, model = data["controller"], data["reference"], data["scenario"]["model"]
-    cls = REGISTRY[ctrl["name"]]
+    cls = resolve_law(ctrl["name"], f"{where}: [controller].name")
     law_params = {k: v for k, v in ctrl.items() if k not in SCHEMA["controller"]}
     problems = validate_params(cls, law_params, njoint=len(PLANTS[model].joints))
     if problems:

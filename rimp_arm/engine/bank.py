@@ -8,10 +8,11 @@ from typing import Any
 
 import numpy as np
 
+from rimp_arm.config.laws import resolve_law
 from rimp_arm.config.scenario import (
     Scenario,
 )
-from rimp_arm.controllers import REGISTRY, Controller
+from rimp_arm.controllers import Controller
 from rimp_arm.plants import Plant, get_plant
 from rimp_arm.sim import Simulator
 
@@ -22,7 +23,7 @@ def make_controller(
     """The scenario's law; defaults that follow the plant (`Param.nominal`) take the selected
     plant's measured values (`Plant.nominal`, computed here when not given)."""
     c = scn["controller"]
-    cls = REGISTRY[c["name"]]
+    cls = resolve_law(c["name"])  # a law of the user's own file is imported once here too
     params = {k: v for k, v in c.items() if k not in ("name", "period")}
     plant = get_plant(scn["scenario"]["model"])
     if nominal is None and any(p.nominal for p in cls.params.values()):

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 import rimp_arm.reference as refmod
+from rimp_arm.config.laws import resolve_law
 from rimp_arm.config.options import is_value_list
 from rimp_arm.config.scenario import (
     DELETE,
@@ -118,7 +119,7 @@ def per_sim_keys(scn: Scenario) -> list[str]:
     """The --set keys that may differ between the simulations of one batch."""
     keys = [f"plant.{k}" for k in get_plant(scn["scenario"]["model"]).per_sim_params]
     keys.append("plant.encoder_bits")
-    keys += [f"controller.{k}" for k in REGISTRY[scn["controller"]["name"]].params]
+    keys += [f"controller.{k}" for k in resolve_law(scn["controller"]["name"]).params]
     for i, ev in enumerate(scn["events"]):
         keys += [f"events.{i}.t", *(f"events.{i}.{k}" for k in ev if k not in ("t", "type"))]
     return keys
@@ -168,10 +169,9 @@ def load_for_run(
     parameters the new law does not have (reported through note)."""
     overrides = dict(overrides)
     if controller is not None:
-        if controller not in REGISTRY:
-            raise ScenarioError(
-                f"--controller {controller}: unknown controller; allowed: " + ", ".join(REGISTRY)
-            )
+        from rimp_arm.config.laws import resolve_law
+
+        resolve_law(controller, f"--controller {controller}")
         path = resolve(scenario)
         try:
             raw = tomllib.loads(read_text(path))

@@ -278,6 +278,7 @@ def _split(ids: list[int], size: int) -> list[list[int]]:
 
 def _law_of(scenario, ctrl, keys, overrides, first) -> str:
     """The law's name (None: the file's own), checked against the swept controller keys."""
+    from rimp_arm.config.laws import resolve_law
     from rimp_arm.controllers import REGISTRY
     from rimp_arm.engine.runner import load_for_run
 
@@ -287,8 +288,9 @@ def _law_of(scenario, ctrl, keys, overrides, first) -> str:
         load_for_run(scenario, overrides, name)
     for key in keys:
         sec, _, param = key.partition(".")
-        if sec == "controller" and param != "period" and param not in REGISTRY[name].params:
-            have = ", ".join(REGISTRY[name].params) or "(none)"
+        law = resolve_law(name)
+        if sec == "controller" and param != "period" and param not in law.params:
+            have = ", ".join(law.params) or "(none)"
             raise _error(
                 f"{key}: not a parameter of controller {name} (its parameters: {have}); "
                 "sweep it with a --controller that has it"

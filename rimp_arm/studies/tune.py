@@ -322,10 +322,10 @@ def write_outputs(out: Path, law: str, res: TuneResult, args: Mapping[str, Any])
 
 def _check(args) -> list[Space]:
     """Every argument, before any work."""
+    from rimp_arm.config.laws import resolve_law
     from rimp_arm.config.options import check_outputs, parse_sets
 
-    if args.law not in REGISTRY:
-        raise _error(f"{args.law}: unknown controller; allowed: {', '.join(REGISTRY)}")
+    resolve_law(args.law, "rimp-arm tune LAW")
     if args.trials < 1 or args.batch < 1:
         raise _error("--trials, --batch: allowed: integers >= 1")
     if args.workers < 0:

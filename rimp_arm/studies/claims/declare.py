@@ -566,13 +566,22 @@ def _scaled_gains(claim: Claim, factor: float, where: _Where, label: str) -> dic
 
 
 def _law(raw: Mapping[str, Any], where: _Where, key: str = "law") -> str:
+    from rimp_arm.config.laws import is_file_law, resolve_law
     from rimp_arm.controllers import REGISTRY
 
     law = raw.get(key)
+    if isinstance(law, str) and is_file_law(law) and law not in REGISTRY:
+        p = Path(law.split(":")[0])
+        if not p.is_absolute() and (where.path.parent / p).exists():
+            law = str(where.path.parent / law)  # relative to the claims file, as scenarios
+        resolve_law(law, f"{where}: {key}")
+        return law
     if not isinstance(law, str) or law not in REGISTRY:
         raise where.error(
             key,
-            "a registered controller (`rimp-arm list`): " + ", ".join(REGISTRY),
+            "a registered controller (`rimp-arm list`): "
+            + ", ".join(REGISTRY)
+            + ', or a law of your own: "PATH.py" or "PATH.py:ClassName"',
             law,
             got=key in raw,
         )
