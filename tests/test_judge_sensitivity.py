@@ -142,10 +142,14 @@ def test_the_controls_runs_leave_out_parameters_its_law_does_not_have(tmp_path):
         "plant.encoder_bits": 11,
     }
     assert control_overrides(over, {}, "sampled_proportional") == over  # all its own
-    head = HEAD.replace('law = "fixed_p"', 'law = "sampled_proportional"', 1).replace(
-        'overrides = { "scenario.duration" = 6.0 }',
-        'overrides = { "scenario.duration" = 6.0, "controller.literal_sign" = true }',
-    ).replace('law = "classical_p"', 'law = "fixed_p"')
+    head = (
+        HEAD.replace('law = "fixed_p"', 'law = "sampled_proportional"', 1)
+        .replace(
+            'overrides = { "scenario.duration" = 6.0 }',
+            'overrides = { "scenario.duration" = 6.0, "controller.literal_sign" = true }',
+        )
+        .replace('law = "classical_p"', 'law = "fixed_p"')
+    )
     p = tmp_path / "claims.toml"
     p.write_text(textwrap.dedent(head))
     (claim,) = parse_claims(p)
