@@ -376,3 +376,19 @@ def test_c_leaves_the_first_second_out():
     # the law with the transient, 2x better after 1 s: holds
     claim, per_law = r3._claim_c(_c_runs([lambda t: np.where(t <= 1.0, 1e6, 0.5)] * 2))
     assert claim["holds"] and per_law[law] == (6, 6, 0.5)
+
+
+def test_every_adaptive_law_starts_from_the_same_mismatch_with_the_nominal_j():
+    """K(0) = mismatch x K* for K_p, K_v and (with integral action) K_i alike, and the
+    augmented error's J is the plant's nominal, not K_p(0) a (half of it from 0.5 K*)."""
+    from rimp_arm.controllers.mrac import J_NOMINAL
+
+    for law in (
+        r3.ADAPTIVE_LAWS if hasattr(r3, "ADAPTIVE_LAWS") else ("mrac_spr", "mrac_spr_integral")
+    ):
+        g = r3.start_gains(law, 0.5)
+        cls = r3.REGISTRY[law]
+        for k in ("kp", "kv") + (("ki",) if cls.integral else ()):
+            assert g[k] == [0.5 * v for v in cls.params[k].default], (law, k)
+        assert g["j_nom"] == list(J_NOMINAL)
+    assert r3.start_gains("fixed_p", 0.5) == {}
