@@ -30,6 +30,8 @@ from .mrac import J_NOMINAL, _kp0, _kv0
 
 #: Lambda of slotine_li (1/s): the error dynamics e' + Lambda e = s
 LAMBDA_DEFAULT = 20.0
+#: the range `rimp-arm tune` searches for a factor on an adaptation gain of Seraji's law
+SCALE = (0.1, 10.0, True)
 #: M_ii at `home` with the rated 2.5 kg payload (kg m^2, joint side, rotor inertia included)
 #: = J_NOMINAL x peak torque (0.9 N m) x G^2 (the electric arm's model README)
 _GEAR = (62.6111, 107.815, 53.7063)
@@ -78,22 +80,28 @@ class SlotineLi(ContinuousController):
     needs_model = True
     preview = 2
     params: ClassVar[Mapping[str, Param]] = {
-        "lam": Param(LAMBDA_DEFAULT, "Lambda of q_r' = q_d' - Lambda (q - q_d) (1/s)"),
+        "lam": Param(
+            LAMBDA_DEFAULT,
+            "Lambda of q_r' = q_d' - Lambda (q - q_d) (1/s)",
+            tune=(2.0, 100.0, True),
+        ),
         "kd": Param(
             [round(LAMBDA_DEFAULT * m, 1) for m in M_NOMINAL],
             "K_D (N m s/rad at the joint); default Lambda x M_ii at home, rated payload "
             "(error dynamics critically damped at Lambda)",
+            tune_scale=(0.25, 4.0, True),
         ),
         "gamma_m": Param(
             20.0, "Gamma of the payload mass (kg^2/J); 0 = no adaptation", per_joint=False,
-            positive=False,
+            positive=False, tune=(0.2, 2000.0, True),
         ),
         "gamma_h": Param(
-            1.0, "Gamma of the first moment m c ((kg m)^2/J)", per_joint=False, positive=False
+            1.0, "Gamma of the first moment m c ((kg m)^2/J)", per_joint=False, positive=False,
+            tune=(0.01, 100.0, True),
         ),
         "gamma_i": Param(
             0.01, "Gamma of the inertia about the payload origin ((kg m^2)^2/J)",
-            per_joint=False, positive=False,
+            per_joint=False, positive=False, tune=(1e-4, 1.0, True),
         ),
         "start_nominal": Param(
             False, "theta_hat(0) = the rated 2.5 kg box (else 0: payload unknown)", "bool"
@@ -230,19 +238,19 @@ class Seraji(ContinuousController):
     preview = 2
     params: ClassVar[Mapping[str, Param]] = {
         "wp": Param(1.0, "w_p of the weighted error rho = w_p e + w_v e' (1)"),
-        "wv": Param(0.05, "w_v of rho (s)"),
+        "wv": Param(0.05, "w_v of rho (s)", tune=(0.005, 0.5, True)),
         "f0": Param(0.0, "f(0), the auxiliary signal (peak command)", positive=False),
         "kp": Param(_kp0(), "k_p(0) (peak command per rad); default that of pd_fixed"),
         "kv": Param(_kv0(), "k_v(0) (peak command per rad/s); default that of pd_fixed"),
         "kc0": Param(0.0, "k_c(0), feedforward on r (peak command per rad)", positive=False),
         "kb0": Param(0.0, "k_b(0), feedforward on r' (per rad/s)", positive=False),
         "ka0": Param(0.0, "k_a(0), feedforward on r'' (per rad/s^2)", positive=False),
-        "f_int": Param(_j(8000.0), "mu_1 of f (1/(rad s))", positive=False),
-        "f_prop": Param(_j(400.0), "mu_2 of f (1/rad)", positive=False),
-        "kp_int": Param(_j(1000.0), "mu_1 of k_p (1/(rad^3 s))", positive=False),
-        "kp_prop": Param(_j(50.0), "mu_2 of k_p (1/rad^3)", positive=False),
-        "kv_int": Param(_j(30.0), "mu_1 of k_v (s/rad^3)", positive=False),
-        "kv_prop": Param(_j(1.5), "mu_2 of k_v (s^2/rad^3)", positive=False),
+        "f_int": Param(_j(8000.0), "mu_1 of f (1/(rad s))", positive=False, tune_scale=SCALE),
+        "f_prop": Param(_j(400.0), "mu_2 of f (1/rad)", positive=False, tune_scale=SCALE),
+        "kp_int": Param(_j(1000.0), "mu_1 of k_p (1/(rad^3 s))", positive=False, tune_scale=SCALE),
+        "kp_prop": Param(_j(50.0), "mu_2 of k_p (1/rad^3)", positive=False, tune_scale=SCALE),
+        "kv_int": Param(_j(30.0), "mu_1 of k_v (s/rad^3)", positive=False, tune_scale=SCALE),
+        "kv_prop": Param(_j(1.5), "mu_2 of k_v (s^2/rad^3)", positive=False, tune_scale=SCALE),
         "kc_int": Param(_j(1.0), "mu_1 of k_c (1/(rad^3 s))", positive=False),
         "kc_prop": Param(_j(0.05), "mu_2 of k_c (1/rad^3)", positive=False),
         "kb_int": Param(_j(3.0), "mu_1 of k_b (s/rad^3)", positive=False),

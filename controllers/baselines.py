@@ -42,8 +42,12 @@ class ComputedTorque(_ModelBased):
     name = "computed_torque"
     preview = 2
     params = {
-        "wn": Param(20.0, "closed-loop natural frequency of the error dynamics (rad/s)"),
-        "zeta": Param(1.0, "closed-loop damping ratio"),
+        "wn": Param(
+            20.0,
+            "closed-loop natural frequency of the error dynamics (rad/s)",
+            tune=(5.0, 100.0, True),
+        ),
+        "zeta": Param(1.0, "closed-loop damping ratio", tune=(0.5, 2.0, True)),
         "tachometer": Param(True, "velocity from the tachometer (else a filtered encoder)", "bool"),
         "t_filter": Param(0.005, "velocity filter time constant (s), without tachometer"),
     }
@@ -62,8 +66,16 @@ class PDGravity(_ModelBased):
 
     name = "pd_gravity"
     params = {
-        "kp": Param(_kp0(), "K_p (peak command per rad); default that of pd_fixed"),
-        "kv": Param(_kv0(), "K_v (peak command per rad/s); default that of pd_fixed"),
+        "kp": Param(
+            _kp0(),
+            "K_p (peak command per rad); default that of pd_fixed",
+            tune_scale=(0.25, 4.0, True),
+        ),
+        "kv": Param(
+            _kv0(),
+            "K_v (peak command per rad/s); default that of pd_fixed",
+            tune_scale=(0.25, 4.0, True),
+        ),
         "tachometer": Param(True, "velocity from the tachometer (else a filtered encoder)", "bool"),
         "t_filter": Param(0.005, "velocity filter time constant (s), without tachometer"),
     }

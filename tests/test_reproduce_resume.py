@@ -309,3 +309,29 @@ def test_section_3_tunings_are_kept_per_law(tmp_path, monkeypatch):
     tuned.clear()
     r3.tuned_laws(tmp_path / "b", True, 0.3, 0, print, cluster.JobStore(store.folder))
     assert tuned == r3.ADAPTIVE  # negative control: another mismatch keeps nothing
+
+
+def test_tuned_c2_keeps_each_law_and_judges_the_tuned_figures(tmp_path, monkeypatch):
+    """(c') at equal tuning effort: each law's tuning is kept as it finishes (a resume tunes
+    none again), every law of (c') is tuned, the baselines included, and the claim is
+    judged on the held-out figures."""
+    from rimp_arm.studies import reproduce3 as r3
+    from rimp_arm.studies.tune import TuneResult
+
+    tuned: list[str] = []
+
+    def fake_tune(out, label, quick, mismatch, workers, echo):
+        tuned.append(label)
+        v = 0.3 if label == "computed torque" else (0.35 if label in r3.ADAPTIVE[:1] else 5.0)
+        table = {s: {"default": 9.0, "tuned": v} for s in (*r3.TUNE_TRAIN, r3.C2_HELDOUT)}
+        return TuneResult({"x": 1.0}, v, table, 8, 0.1)
+
+    monkeypatch.setattr(r3, "_tune_c2", fake_tune)
+    store = cluster.JobStore(tmp_path / "jobs")
+    lines, blob = r3.tuned_c2(tmp_path, True, 0.5, 0, print, store)
+    assert tuned == [*r3.ADAPTIVE, *r3.C2_BASELINES]
+    assert blob["claim"]["holds"]  # 0.35 <= 1.25 x 0.3
+    assert "(c') at equal tuning effort" in "\n".join(lines)
+    tuned.clear()
+    again = r3.tuned_c2(tmp_path, True, 0.5, 0, print, cluster.JobStore(store.folder))
+    assert tuned == [] and again == (lines, blob)

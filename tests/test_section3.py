@@ -392,3 +392,29 @@ def test_every_adaptive_law_starts_from_the_same_mismatch_with_the_nominal_j():
             assert g[k] == [0.5 * v for v in cls.params[k].default], (law, k)
         assert g["j_nom"] == list(J_NOMINAL)
     assert r3.start_gains("fixed_p", 0.5) == {}
+
+
+def test_c2_at_equal_tuning_effort_compares_the_tuned_figures():
+    """(c') again with every law at its tuned gains: holds when the best adaptive law is
+    within 25 % of tuned computed torque (exactly 25 % over counts), fails beyond, and a
+    lost adaptive run is infinitely bad, never the best."""
+    tool = {lab: 10.0 for lab in r3.ADAPTIVE} | {"computed torque": 4.0, "Seraji 1989": 2.0}
+    assert not r3.judge_c2_tuned(tool)["holds"]
+    tool[r3.ADAPTIVE[1]] = 5.0
+    claim = r3.judge_c2_tuned(tool)
+    assert claim["holds"] and f"best adaptive {r3.ADAPTIVE[1]} 5.00 mm" in claim["evidence"]
+    assert "Seraji 1989 2.00 mm" in claim["evidence"]
+    tool[r3.ADAPTIVE[1]] = 5.01
+    assert not r3.judge_c2_tuned(tool)["holds"]
+    tool[r3.ADAPTIVE[0]] = float("inf")
+    assert r3.ADAPTIVE[0] not in r3.judge_c2_tuned(tool)["evidence"].split("best adaptive")[1][:30]
+
+
+def test_every_law_of_c2_declares_what_the_tuner_searches():
+    """Equal tuning effort needs a search space for every law (c') compares, the baselines
+    included (computed torque, Slotine-Li, Seraji, PD + gravity)."""
+    from rimp_arm.studies.tune import declared_space
+
+    for label, law, _ in r3.LAWS3:
+        if label in r3.ADAPTIVE or label in r3.C2_BASELINES:
+            assert declared_space(law), label

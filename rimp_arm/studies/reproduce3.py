@@ -680,6 +680,114 @@ def tuned_laws(
     return lines, blob
 
 
+#: (c') at equal tuning effort: every law (c') compares, the baselines included, tuned under
+#: the same budget for the tool-path RMS on TUNE_TRAIN, judged on the held-out painting line
+C2_HELDOUT = "electric_painting_line"
+C2_BASELINES = ("computed torque", "Slotine-Li", "Seraji 1989", "PD + gravity")
+
+
+def _tune_c2(out: Path, label: str, quick: bool, mismatch: float, workers: int | None, echo):
+    """One of (c')'s laws tuned for the tool path under the report's budget (the adaptive
+    ones with the prefilter, from K(0) = mismatch K*, as (c') judges them)."""
+    import shutil
+
+    from rimp_arm.studies import tune as T
+
+    law = next(law for lab, law, _ in LAWS3 if lab == label)
+    where = out / "tune_c2" / law
+    shutil.rmtree(where, ignore_errors=True)
+    start = {f"controller.{k}": v for k, v in start_gains(law, mismatch).items()}
+    pre = {"controller.prefilter": True} if "prefilter" in REGISTRY[law].params else {}
+    over = {"scenario.duration": 4.0} if quick else {}
+    return T.tune(
+        law,
+        TUNE_TRAIN,
+        (C2_HELDOUT,),
+        "tool_mm",
+        T.declared_space(law),
+        where,
+        **(TUNE_BUDGET_QUICK if quick else TUNE_BUDGET),
+        overrides={**start, **pre, **over},
+        workers=workers or 0,
+        echo=echo,
+    )
+
+
+def judge_c2_tuned(tool: Mapping[str, float]) -> dict[str, Any]:
+    """(c') on the held-out path with every law at its tuned gains: the best adaptive law
+    within 25 % of computed torque's tool-path RMS (mm; a lost run is infinitely bad)."""
+    ct = tool["computed torque"]
+    best = min(ADAPTIVE, key=lambda k: tool[k])
+    return {
+        "claim": "(c') at equal tuning effort: the best decentralised adaptive law, tuned as "
+        "computed torque is, tracks the held-out path within 25 % of it",
+        "holds": bool(tool[best] <= 1.25 * ct),
+        "evidence": f"{C2_HELDOUT}, tool-path RMS at the tuned gains: computed torque "
+        f"{ct:.2f} mm; best adaptive {best} {tool[best]:.2f} mm; "
+        + "; ".join(f"{k} {tool[k]:.2f} mm" for k in C2_BASELINES[1:] if k in tool),
+    }
+
+
+def tuned_c2(
+    out: Path,
+    quick: bool,
+    mismatch: float,
+    workers: int | None,
+    echo=print,
+    store: JobStore | None = None,
+) -> tuple[list[str], dict[str, Any]]:
+    """Every law of (c') tuned for the tool path under one budget, the baselines included
+    (issue 28: compare laws only at equal tuning effort); (c') judged again on the held-out
+    painting line. The report's lines and the results."""
+    from rimp_arm.studies import tune as T
+
+    budget = TUNE_BUDGET_QUICK if quick else TUNE_BUDGET
+    labels = [*ADAPTIVE, *(b for b in C2_BASELINES if any(lab == b for lab, _, _ in LAWS3))]
+    group = "section 3 tuning (c')"
+    what = {label: (_tune_c2, label, quick, mismatch) for label in labels}
+    kept = store.load(group, what) if store is not None else {}
+    rows, blob, tool = [], {}, {}
+    for label in labels:
+        res = kept.get(label)
+        if res is None:
+            res = _tune_c2(out, label, quick, mismatch, workers, echo)
+            if store is not None:
+                store.put(group, label, what[label], res)
+        blob[label] = {"best": res.best, "table": res.table, "trials": res.ntrials}
+        v = res.table[C2_HELDOUT]["tuned"]
+        tool[label] = float("inf") if v >= T.PENALTY["minimize"] else v
+
+        def fmt(x: float) -> str:
+            return "lost/diverged" if x >= T.PENALTY["minimize"] else f"{x:.2f}"
+
+        cells = [
+            f"{fmt(res.table[s]['default'])} -> {fmt(res.table[s]['tuned'])}"
+            for s in (*TUNE_TRAIN, C2_HELDOUT)
+        ]
+        rows.append(f"| {label} | {T._fmt(res.best)} | " + " | ".join(cells) + " |")
+        echo(f"  tuned for (c') {label}: {T._fmt(res.best)}")
+    claim = judge_c2_tuned(tool)
+    head = " | ".join(f"{s} (train)" for s in TUNE_TRAIN) + f" | {C2_HELDOUT} (held out)"
+    lines = [
+        "### (c') at equal tuning effort (`--tuned`)",
+        "",
+        f"Every law (c') compares, the centralised and decentralised baselines included, tuned "
+        f"under the same budget ({budget['trials']} trials, {budget['batch']} per batch, "
+        "Optuna TPE, seed 0) over its declared parameters for the tool-path RMS (mm) on the "
+        "training paths; the model-reference laws with the prefilter, from K(0) = "
+        f"{mismatch:g} K*. Tool-path RMS default -> tuned:",
+        "",
+        f"| law | tuned | {head} |",
+        "|---|---|" + "---|" * (len(TUNE_TRAIN) + 1),
+        *rows,
+        "",
+        f"**{claim['claim']}: {'holds' if claim['holds'] else 'does not hold'}.** "
+        f"{claim['evidence']}.",
+        "",
+    ]
+    return lines, {"laws": blob, "claim": claim}
+
+
 def section3(
     quick: bool = False,
     echo: Callable[[str], None] = print,
@@ -722,7 +830,8 @@ def section3(
     lines = _lines3(claims, tables, mismatch)
     if tuned_out is not None:
         tuned_lines, results["tuned"] = tuned_laws(tuned_out, quick, mismatch, workers, echo, store)
-        lines += tuned_lines
+        c2_lines, results["tuned_c2"] = tuned_c2(tuned_out, quick, mismatch, workers, echo, store)
+        lines += tuned_lines + c2_lines
     return {
         "lines": lines,
         "claims": claims,
