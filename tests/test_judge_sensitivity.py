@@ -155,3 +155,23 @@ def test_the_controls_runs_leave_out_parameters_its_law_does_not_have(tmp_path):
     (claim,) = parse_claims(p)
     assert claim.control.law == "fixed_p"
     assert any("has no controller.literal_sign" in n for n in claim.notes)
+
+
+@pytest.mark.slow
+def test_claims_judged_on_a_cluster_give_the_verdicts_judged_here(tmp_path):
+    """`rimp-arm judge --workers 2`: the claims as jobs on a LocalCluster; every result
+    equals the in-process one but the wall time, and each is kept in claims/ as it ends."""
+    p = _write(tmp_path, "gain_factor = [0.5]\n")
+    here = judge_file(p, tmp_path / "here")
+    there = judge_file(p, tmp_path / "there", workers=2)
+
+    def same(r):
+        d = r.to_json()
+        d.pop("wall_s")
+        d["judgement"].pop("wall_s", None)
+        if d.get("control"):
+            d["control"].pop("wall_s", None)
+        return json.dumps(d, sort_keys=True, default=repr)
+
+    assert [same(r) for r in here] == [same(r) for r in there]
+    assert len(list((tmp_path / "there" / "claims").glob("*.json"))) == 2

@@ -289,19 +289,23 @@ def run_jobs(
     group: str = "jobs",
     progress: bool | None = False,
     scheduler: str | None = None,
+    on_result: Callable[[Any, Any], None] | None = None,
 ) -> dict[Any, Any]:
     """key -> fn(*args) for jobs {key: (fn, *args)}, in the order of `jobs`: on a
     LocalCluster (one single-threaded worker per core, or `workers`), or in this process
     with workers = 0, or on the cluster of `scheduler` (tcp://HOST:PORT; workers then None).
     Each job must be deterministic, so that the results do not depend on
     where it ran. With a `store`, the jobs it holds are not run again and each finished one
-    is written to it at once (a KeyboardInterrupt keeps them). progress: `Progress`'s on."""
+    is written to it at once (a KeyboardInterrupt keeps them). progress: `Progress`'s on.
+    on_result(key, result): called for each job as it finishes."""
     done = {} if store is None else store.load(group, jobs)
     todo = {k: v for k, v in jobs.items() if k not in done}
     bar = Progress(len(jobs), group, len(done), progress)
 
     def finish(key: Any, result: Any) -> None:
         done[key] = result if store is None else store.put(group, key, todo[key], result)
+        if on_result is not None:  # the caller keeps it its own way, as it arrives
+            on_result(key, done[key])
         bar.update()
 
     try:

@@ -38,12 +38,16 @@ def judge_file(
     resume: bool = False,
     overwrite: bool = False,
     echo: Callable[[str], None] | None = None,
+    workers: int = 0,
+    scheduler: str | None = None,
 ) -> list[ClaimResult]:
     """Judge every claim of a claims file; write out/report.md and out/verdicts.json;
     return the results in the file's order. Every check (the file, its claims against the
     engine, --out) comes before any run (ScenarioError). On KeyboardInterrupt the report
     holds the finished claims, marked interrupted, and it is raised; resume=True reuses
-    the kept results of unchanged claims."""
+    the kept results of unchanged claims. workers > 0 (or a scheduler) judges the claims
+    as jobs on a Dask cluster (`studies.cluster.run_jobs`), each kept as it finishes; the
+    verdicts are those of workers = 0, claim for claim (each claim is deterministic)."""
     from rimp_arm.files import write_json_atomic
     from rimp_arm.signals import interrupt_behind
     from rimp_arm.studies.claims.declare import parse_claims
@@ -54,38 +58,69 @@ def judge_file(
 
     path, out = resolve_claims(path), Path(out)
     claims = parse_claims(path)
+    from rimp_arm.studies.cluster import check_workers
+
+    check_workers(scheduler, None if scheduler and not workers else workers, allowed_min=0)
     check_out(out, resume, overwrite)
     folder = _start(out, overwrite)
-    results: list[ClaimResult] = []
+    done: dict[int, ClaimResult] = {}
+
+    def finished() -> list[ClaimResult]:
+        return [done[i] for i in sorted(done)]
+
+    def keep(i: int, result: ClaimResult) -> None:
+        write_json_atomic(result_path(folder, claims[i], quick), result.to_json())
+        done[i] = result
+        echo(
+            f"rimp-arm judge: claim {i + 1}/{len(claims)} {claims[i].name!r}: {result.verdict}"
+            + (f" ({result.reason})" if result.reason else "")
+        )
+
     try:
+        todo = {}
         for i, claim in enumerate(claims):
             where = result_path(folder, claim, quick)
             kept = load_result(where, claim.key(quick)) if resume else None
             head = f"rimp-arm judge: claim {i + 1}/{len(claims)} {claim.name!r}"
             if kept is not None:
                 echo(f"{head}: kept from {where}")
-                results.append(kept)
-                continue
-            echo(
-                f"{head}: {claim.law} on {claim.scenario}, the nominal condition and "
-                f"{conditions(claim, quick)} held-out conditions"
-                + (" (and again under the control)" if claim.control else "")
-            )
-            result = judge_claim(claim, quick, echo)
-            write_json_atomic(where, result.to_json())
-            results.append(result)
-            echo(f"  {result.verdict}" + (f" ({result.reason})" if result.reason else ""))
+                done[i] = kept
+            elif workers or scheduler:
+                todo[i] = (_judge_job, claim, quick)
+            else:
+                echo(
+                    f"{head}: {claim.law} on {claim.scenario}, the nominal condition and "
+                    f"{conditions(claim, quick)} held-out conditions"
+                    + (" (and again under the control)" if claim.control else "")
+                )
+                result = judge_claim(claim, quick, echo)
+                write_json_atomic(where, result.to_json())
+                done[i] = result
+                echo(f"  {result.verdict}" + (f" ({result.reason})" if result.reason else ""))
+        if todo:
+            from rimp_arm.studies.cluster import run_jobs
+
+            echo(f"rimp-arm judge: {len(todo)} claims on the cluster")
+            run_jobs(todo, None if scheduler else workers, scheduler=scheduler, on_result=keep)
     except BaseException as exc:
         if not interrupt_behind(exc):
             raise
-        write_report(out, path, claims, results, quick, interrupted=True)
+        write_report(out, path, claims, finished(), quick, interrupted=True)
         raise KeyboardInterrupt from exc
+    results = finished()
     write_report(out, path, claims, results, quick)
     current = {result_path(folder, c, quick).name for c in claims}
     for f in folder.glob("*.json"):  # results of declarations no longer in the file
         if f.name not in current:
             f.unlink(missing_ok=True)
     return results
+
+
+def _judge_job(claim: Claim, quick: bool) -> ClaimResult:
+    """One claim judged on a worker (its law file, if any, imported there by validation)."""
+    from rimp_arm.studies.claims.judge import judge_claim
+
+    return judge_claim(claim, quick)
 
 
 def check_out(out: Path, resume: bool, overwrite: bool) -> None:
@@ -443,6 +478,18 @@ def add_parsers(sub) -> None:
         help="reuse the finished claims kept in --out (those whose declaration is unchanged)",
     )
     j.add_argument("--overwrite", action="store_true", help="replace an earlier judge in --out")
+    j.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="judge the claims on a Dask LocalCluster of N worker processes (0: here, in "
+        "order; the verdicts are the same)",
+    )
+    j.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="judge the claims on a running Dask cluster instead",
+    )
     j.add_argument("--quiet", action="store_true", help="print only the verdicts")
     j.set_defaults(func=cmd_judge)
 
@@ -467,6 +514,8 @@ def cmd_judge(args: argparse.Namespace) -> int:
                 resume=args.resume,
                 overwrite=args.overwrite,
                 echo=echo,
+                workers=args.workers,
+                scheduler=args.scheduler,
             )
         except KeyboardInterrupt:
             name = signal.Signals(interrupted.signal or signal.SIGINT).name
