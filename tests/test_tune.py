@@ -88,7 +88,7 @@ def test_search_space_errors_name_the_key_and_what_is_allowed():
         with pytest.raises(ScenarioError, match=words):
             T.parse_space("mrac_spr", [item])
     with pytest.raises(ScenarioError, match="declares no tunable parameter"):
-        T.parse_space("computed_torque", [])
+        T.parse_space("pd_fixed", [])  # a fixed law: nothing declared
 
 
 def test_rms_e_needs_a_reference_model():

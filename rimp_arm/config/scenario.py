@@ -166,6 +166,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
             None,
         ),
         "encoder_bits": Key(_int(4, 24), "an integer in 4..24 (bits per revolution)", 12),
+        # where the joint's zero falls between two counts: a real encoder's is arbitrary, and
+        # which sampling instants lie within 1 LSB depends on it
+        "encoder_offset": Key(
+            lambda v: _finite(v) and 0.0 <= v < 1.0,
+            "the encoder's phase in counts in [0, 1): the reading is (round(q/LSB + offset) - "
+            "offset) LSB (default 0: the joint's zero on a count)",
+            0.0,
+        ),
         "payload_attached": Key(lambda v: isinstance(v, bool), "true or false", True),
         "payload_start": Key(
             _vec(3),

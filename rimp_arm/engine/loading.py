@@ -118,7 +118,7 @@ def check_per_sim(per_sim: Mapping[str, Any], overrides: Mapping[str, Any]) -> d
 def per_sim_keys(scn: Scenario) -> list[str]:
     """The --set keys that may differ between the simulations of one batch."""
     keys = [f"plant.{k}" for k in get_plant(scn["scenario"]["model"]).per_sim_params]
-    keys.append("plant.encoder_bits")
+    keys += ["plant.encoder_bits", "plant.encoder_offset"]
     keys += [f"controller.{k}" for k in resolve_law(scn["controller"]["name"]).params]
     for i, ev in enumerate(scn["events"]):
         keys += [f"events.{i}.t", *(f"events.{i}.{k}" for k in ev if k not in ("t", "type"))]

@@ -35,6 +35,8 @@ class RunContext:
     plant: Plant = None  # type: ignore[assignment]
     scenarios: list[Scenario] = field(default_factory=list)
     lsb_per_sim: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the encoders' phase per simulation (counts, `[plant] encoder_offset`)
+    offset_per_sim: np.ndarray = field(default_factory=lambda: np.zeros(0))
     #: psi per joint angle (njoint,): the gear ratio where the encoder is on a motor shaft
     psi_scale: np.ndarray = field(default_factory=lambda: np.ones(3))
 
@@ -79,9 +81,14 @@ class RunResult:
         )  # fmt: skip
 
 
-def quantise(q: np.ndarray, lsb: float | np.ndarray) -> np.ndarray:
-    """Encoder reading: the joint angle rounded to the nearest count (rad)."""
-    return np.round(q / lsb) * lsb
+def quantise(
+    q: np.ndarray, lsb: float | np.ndarray, offset: float | np.ndarray = 0.0
+) -> np.ndarray:
+    """Encoder reading: the joint angle rounded to the nearest count (rad); offset (counts,
+    in [0, 1)) is where the joint's zero falls between two counts, `[plant] encoder_offset`."""
+    if np.all(np.asarray(offset) == 0.0):  # the zero on a count: the reading as it always was
+        return np.round(q / lsb) * lsb
+    return (np.round(q / lsb + offset) - offset) * lsb
 
 
 #: batches up to this size list each simulation's metrics in the metrics dict (the JSON);

@@ -114,8 +114,9 @@ def setup(
 
         ctrl.attach(ArmDynamics(model, plant))
     ctx = RunContext(
-        scn, model, sim, ctrl, reference, float(lsb[0]), n, plant, list(scenarios), lsb, scale
-    )
+        scn, model, sim, ctrl, reference, float(lsb[0]), n, plant, list(scenarios), lsb,
+        np.array([float(s["plant"]["encoder_offset"]) for s in scenarios]), scale,
+    )  # fmt: skip
     return ctx, r_grid, tool_grid, EventSchedule(scenarios, h), total
 
 
@@ -143,6 +144,7 @@ class Episode:
         npre = ctx.controller.preview if preview is None else preview
         self.offsets = np.arange(npre + 1) * self.n
         self.lsb = ctx.lsb_per_sim[:, None]
+        self.encoder_offset = ctx.offset_per_sim[:, None]
         self.acc = Metrics(ctx, self.total, self.nint, self.r_grid, tool_grid)
         self.sinks, self.started = sinks, []
         self.k = 0
@@ -172,7 +174,7 @@ class Episode:
 
     def _read_encoders(self) -> np.ndarray:
         q = self.ctx.plant.encoder_angles(self.sim)
-        return quantise(q if self.scale is None else q * self.scale, self.lsb)
+        return quantise(q if self.scale is None else q * self.scale, self.lsb, self.encoder_offset)
 
     def velocity(self) -> np.ndarray:
         """Tachometer reading dpsi/dt at the current sampling instant (rad/s), (nsim, njoint)."""
@@ -369,6 +371,7 @@ def _merge_groups(parts: list[tuple[np.ndarray, Metrics, RunResult]], nsim: int)
         sim=sim,
         scenarios=scenarios,
         lsb_per_sim=np.concatenate([acc.ctx.lsb_per_sim for acc in accs])[order],
+        offset_per_sim=np.concatenate([acc.ctx.offset_per_sim for acc in accs])[order],
         psi_scale=first.psi_scale,
     )
     merged.lsb = merged.ctx.lsb_per_sim[:, None]

@@ -72,6 +72,7 @@ class BatchedEpisodes:
         self.offsets = np.arange(self.preview + 1) * self.n
         bits = scn["plant"]["encoder_bits"]
         self.lsb = 2 * math.pi / 2**bits
+        self.encoder_offset = float(scn["plant"]["encoder_offset"])
         self.lost_bound = LOST_TRACKING_REV * 2.0**bits * scale
         self.warn_every = max(1, int(round(1.0 / scn["controller"]["period"])))
         p = scn["plant"]
@@ -92,7 +93,9 @@ class BatchedEpisodes:
         self.psi[ids] = self._encoders()[ids]
 
     def _encoders(self) -> np.ndarray:
-        return quantise(self.plant.encoder_angles(self.sim) * self.scale, self.lsb)
+        return quantise(
+            self.plant.encoder_angles(self.sim) * self.scale, self.lsb, self.encoder_offset
+        )
 
     # --- observations -------------------------------------------------------------------
 

@@ -178,7 +178,7 @@ class Environment(dm_env.Environment):
         payload_at = None if p["payload_attached"] else p["payload_start"]
         ep.ctx.plant.reset(sim, arm_qpos, {k: np.array([v]) for k, v in values.items()}, payload_at)
         q = ep.ctx.plant.encoder_angles(sim)
-        ep.psi = quantise(q if ep.scale is None else q * ep.scale, ep.lsb)
+        ep.psi = quantise(q if ep.scale is None else q * ep.scale, ep.lsb, ep.encoder_offset)
 
     @property
     def plant_values(self) -> dict[str, float]:
