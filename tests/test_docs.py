@@ -263,6 +263,10 @@ def _check_reproduce(folder: Path, p: subprocess.CompletedProcess) -> None:
     assert "## Where the sampled laws hold" in report and "boundary_map.png" in report
     assert (out / "boundary" / "results.parquet").is_file()
     assert "### `rimp1000`" in report and "### `rimp1000_rated60`" in report
+    # section 4's declared claims, judged inside reproduce (quick: the 6 claims, no variants)
+    assert "## The claims declared: held-out families, intervals, sensitivity" in report
+    assert len(blob["declared"]) == 6 and "(declared)" in p.stdout
+    assert (out / "declared" / "report.md").is_file()
     assert "within 1 LSB" in p.stdout
     s3 = blob["section3"]
     labels = [c["claim"].split(")")[0] + ")" for c in s3["claims"]]

@@ -577,8 +577,65 @@ def _section4(st: _Study) -> None:
         st.blob["tuned"] = tuned
         st.summary += ["Verdicts with the gains tuned under one budget (`--tuned`):", ""]
         st.summary += [*verdict_table(tuned, default), ""]
+    declared = _declared4(st)
     plots = _plots(st.out, s4.runs, _events_of(s4))
-    st.lines += section4_lines(s4, st.opts.quick, plots, tuned_part)
+    st.lines += section4_lines(s4, st.opts.quick, plots, [*declared, *tuned_part])
+
+
+def _without_wall(x: Any) -> Any:
+    """A judged claim's record without its wall times: metrics.json is the same however
+    and wherever the claims were judged (declared/ keeps them)."""
+    if isinstance(x, dict):
+        return {k: _without_wall(v) for k, v in x.items() if k != "wall_s"}
+    if isinstance(x, list):
+        return [_without_wall(v) for v in x]
+    return x
+
+
+#: section 4's claims as declarations (`rimp-arm judge section4`), judged inside reproduce
+DECLARED4 = "section4"
+
+
+def _declared4(st: _Study) -> list[str]:
+    """Section 4's declared claims judged over their held-out family with intervals (and,
+    without --quick, their sensitivity rows), kept in out/declared/ (its own --resume); the
+    report's lines. --quick: 4 conditions per claim, no sensitivity rows."""
+    from rimp_arm.studies.claims.command import judge_file, sensitivity_lines, verdict_table
+    from rimp_arm.studies.claims.declare import resolve_claims
+
+    quick = st.opts.quick
+    st.echo(f"  section 4's declared claims (`rimp-arm judge {DECLARED4}`)")
+    results = judge_file(
+        resolve_claims(DECLARED4),
+        st.out / "declared",
+        quick=quick,
+        resume=True,  # kept claims are keyed by their declaration, --quick and the versions
+        echo=None,
+        workers=st.workers or 0,
+        variants=not quick,
+    )
+    st.blob["declared"] = [_without_wall(r.to_json()) for r in results]
+    for r in results:
+        if not r.declaration.get("variant_of"):
+            fam = r.judgement.family
+            st.summary.append(
+                f"- **{r.verdict}** (declared): {r.name}; {fam['k']}/{fam['n']} held-out "
+                "conditions pass"
+            )
+    return [
+        "## The claims declared: held-out families, intervals, sensitivity",
+        "",
+        f"The claims of `scenarios/claims/{DECLARED4}.toml` (the paper's words and their "
+        "reading, the laws as printed, a family of conditions drawn with a recorded seed, a "
+        "negative control each), judged as `rimp-arm judge` judges them"
+        + (" (--quick: 4 conditions per claim, no sensitivity rows)" if quick else "")
+        + ". The verdicts above are one run each; these are the ones to trust. Each claim's "
+        "conditions: `declared/report.md`.",
+        "",
+        *verdict_table(results),
+        "",
+        *sensitivity_lines(results),
+    ]
 
 
 def _section3(st: _Study) -> None:

@@ -40,6 +40,7 @@ def judge_file(
     echo: Callable[[str], None] | None = None,
     workers: int = 0,
     scheduler: str | None = None,
+    variants: bool = True,
 ) -> list[ClaimResult]:
     """Judge every claim of a claims file; write out/report.md and out/verdicts.json;
     return the results in the file's order. Every check (the file, its claims against the
@@ -58,6 +59,8 @@ def judge_file(
 
     path, out = resolve_claims(path), Path(out)
     claims = parse_claims(path)
+    if not variants:  # the declared claims only, their sensitivity rows left out
+        claims = [c for c in claims if not c.variant_of]
     from rimp_arm.studies.cluster import check_workers
 
     check_workers(scheduler, None if scheduler and not workers else workers, allowed_min=0)
@@ -296,6 +299,29 @@ def write_report(
         "results": [r.to_json() for r in results],
     }
     write_json_atomic(out / VERDICTS, blob)
+
+
+def verdict_table(results: Sequence[ClaimResult]) -> list[str]:
+    """The verdicts as a Markdown table (the declared claims; no wall times, so that a
+    report quoting it is the same however it was run)."""
+    lines = [
+        "| claim | kind | verdict | nominal (95% interval) | threshold | family: passing "
+        "(95% interval) | needs | control |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        if r.declaration.get("variant_of"):
+            continue
+        d, j = r.declaration, r.judgement
+        op, x = next(iter(d["threshold"].items()))
+        verdict = f"**{r.verdict}**" + (" (quick)" if r.quick else "")
+        verdict += f" ({r.reason})" if r.reason else ""
+        lines.append(
+            f"| {r.name} | {_KIND[d['kind']]} | {verdict} | {_interval(j.nominal)} "
+            f"| {op.replace('_', ' ')} {x:g} | {_share(j.family)} | >= {d['family_share']:g} "
+            f"| {_control_word(r)} |"
+        )
+    return lines
 
 
 def sensitivity_lines(results: Sequence[ClaimResult]) -> list[str]:
