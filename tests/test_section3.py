@@ -418,3 +418,26 @@ def test_every_law_of_c2_declares_what_the_tuner_searches():
     for label, law, _ in r3.LAWS3:
         if label in r3.ADAPTIVE or label in r3.C2_BASELINES:
             assert declared_space(law), label
+
+
+def test_the_rules_as_printed_change_only_the_laws_with_an_update_rule():
+    """The as-printed pass re-runs exactly the jobs whose law has an anti-windup rule, with
+    anti_windup = off (and nothing else changed); the fixed laws and the baselines are the
+    same runs. Its table marks a claim whose verdict differs (and only that one)."""
+    jobs = r3._jobs(True, 0.5)
+    printed = r3.printed_jobs(jobs)
+    assert printed and set(printed) < set(jobs)
+    for key, job in jobs.items():
+        has_rule = "anti_windup" in r3.REGISTRY[job[2]].params
+        assert (key in printed) == has_rule, key
+        if has_rule:
+            p = printed[key]
+            assert p[3] == {**job[3], "anti_windup": "off"}
+            assert p[:3] == job[:3] and p[4:] == job[4:]
+    claims = [{"claim": "(a1) x", "holds": False}, {"claim": "(a2) y", "holds": True}]
+    printed_claims = [{"claim": "(a1) x", "holds": False}, {"claim": "(a2) y", "holds": False}]
+    table = r3.printed_table(claims, printed_claims)
+    assert table[2:] == [
+        "| (a1) | does not hold | does not hold | no |",
+        "| (a2) | does not hold | holds | **moved** |",
+    ]

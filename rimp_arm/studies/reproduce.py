@@ -516,7 +516,7 @@ TITLES = {
 #: section -> its groups of jobs (`cluster.run_jobs`), as the interrupted report names them
 GROUPS = {
     "4": ("section 4", GROUP_TUNING, GROUP_RUNS),
-    "3": ("section 3", "section 3 tuning"),
+    "3": ("section 3", "section 3 as printed", "section 3 tuning"),
     "map": (),
 }
 #: the groups that only `--tuned` runs

@@ -284,6 +284,22 @@ def _jobs(quick: bool, mismatch: float) -> dict[Any, tuple]:
     return jobs
 
 
+#: the adaptation rules as printed: no saturation-aware update (the paper's proofs assume no
+#: saturation); the testbed's default is "freeze"
+AS_PRINTED = "off"
+
+
+def printed_jobs(jobs: Mapping[Any, tuple], anti_windup: str = AS_PRINTED) -> dict[Any, tuple]:
+    """The jobs whose law has an anti-windup rule, with `anti_windup` set: the runs that
+    change when the rules are taken as printed (the others are the same runs)."""
+    out = {}
+    for key, job in jobs.items():
+        law, params = job[2], job[3]
+        if "anti_windup" in REGISTRY[law].params:
+            out[key] = (*job[:3], {**params, "anti_windup": anti_windup}, *job[4:])
+    return out
+
+
 def _unbatch(done: Mapping[Any, Any]) -> dict[Any, RunResult]:
     """The batched jobs' simulations under the keys the claims read: ("a2", h name) and
     ("b", "c" | "q0", value, "nominal" | "pick-up")."""
@@ -531,8 +547,58 @@ def _adaptation_table(runs) -> tuple[list[str], dict]:
     return rows, blob
 
 
-def _lines3(claims, tables: Mapping[str, list[str]], mismatch: float) -> list[str]:
+def _judge3(done: Mapping[Any, Any], mismatch: float):
+    """Section 3's claims judged on the runs `done` (as `_unbatch` gives them): (claims,
+    runs by path and law, (b)'s grid, (c)'s per-law figures, (c')'s rows and split)."""
+    conds = [k[1] for k in done if k[0] == "c"]
+    runs = {c: {lab: done["c", c, lab] for lab, _, _ in LAWS3} for c in dict.fromkeys(conds)}
+    claims = [_claim_a1(done, mismatch), _claim_a2(done)]
+    claim_b, grid = _claim_b(done)
+    claim_c, per_law = _claim_c(runs)
+    claim_c2, decomp_rows, decomp = _claim_c2(done, runs)
+    claims += [claim_b, claim_c, claim_c2, *_claims_d(done, decomp)]
+    return claims, runs, grid, per_law, decomp_rows, decomp
+
+
+def printed_table(claims, printed) -> list[str]:
+    """Each claim's verdict with the rules as printed beside the testbed's default."""
+
+    def word(c) -> str:
+        return "holds" if c["holds"] else "does not hold"
+
+    lines = [
+        "| claim | the rules as printed (`anti_windup = off`) | saturation-aware (`freeze`, "
+        "the default) | moved |",
+        "|---|---|---|---|",
+    ]
+    for c, p in zip(claims, printed, strict=True):
+        label = c["claim"].split(")")[0] + ")"
+        moved = "**moved**" if c["holds"] != p["holds"] else "no"
+        lines.append(f"| {label} | {word(p)} | {word(c)} | {moved} |")
+    return lines
+
+
+def _lines3(claims, tables: Mapping[str, list[str]], mismatch: float, printed=None) -> list[str]:
     """The report's section 3."""
+    as_printed = (
+        [
+            "### The claims with the rules as printed",
+            "",
+            "The paper's update rules take no account of the drive's limit (its proofs assume "
+            "none); the testbed's default freezes the update while the drive saturates. "
+            "Every claim judged both ways (the runs of laws without an update rule are the "
+            "same runs):",
+            "",
+            *printed_table(claims, printed),
+            "",
+            "With the rules as printed: "
+            + "; ".join(f"{p['claim'].split(')')[0]}): {p['evidence']}" for p in printed)
+            + ".",
+            "",
+        ]
+        if printed is not None
+        else []
+    )
     return [
         "## Section 3: model-reference laws on the d-c motor arm",
         "",
@@ -550,6 +616,7 @@ def _lines3(claims, tables: Mapping[str, list[str]], mismatch: float) -> list[st
         "",
         *claim_lines(claims),
         "",
+        *as_printed,
         "### Results",
         "",
         "| path | law | RMS e = y - psi (LSB) | RMS r - psi (LSB) | tool path RMS (mm) | "
@@ -802,14 +869,15 @@ def section3(
     finished run goes into `store` when given (`cluster.run_jobs`), and so do the tunings."""
     jobs = _jobs(quick, mismatch)
     echo(f"  section 3: {len(jobs)} runs")
-    done = _unbatch(run_jobs(jobs, workers, store, "section 3", progress))
-    conds = [k[1] for k in done if k[0] == "c"]
-    runs = {c: {lab: done["c", c, lab] for lab, _, _ in LAWS3} for c in dict.fromkeys(conds)}
-    claims = [_claim_a1(done, mismatch), _claim_a2(done)]
-    claim_b, grid = _claim_b(done)
-    claim_c, per_law = _claim_c(runs)
-    claim_c2, decomp_rows, decomp = _claim_c2(done, runs)
-    claims += [claim_b, claim_c, claim_c2, *_claims_d(done, decomp)]
+    raw = run_jobs(jobs, workers, store, "section 3", progress)
+    done = _unbatch(raw)
+    claims, runs, grid, per_law, decomp_rows, decomp = _judge3(done, mismatch)
+    # the same claims with the adaptation rules as printed (the runs of laws without one
+    # are the same runs)
+    printed = printed_jobs(jobs)
+    echo(f"  section 3, the rules as printed (anti_windup = {AS_PRINTED}): {len(printed)} runs")
+    raw_printed = run_jobs(printed, workers, store, "section 3 as printed", progress)
+    claims_printed = _judge3(_unbatch({**raw, **raw_printed}), mismatch)[0]
     adapt_rows, adapt = _adaptation_table(runs)
     tables = {
         "results": _results_table(runs),
@@ -827,7 +895,8 @@ def section3(
             "electric_sampled_proportional": done["d", "ele4"].metrics,
         },
     }
-    lines = _lines3(claims, tables, mismatch)
+    results["claims_as_printed"] = claims_printed
+    lines = _lines3(claims, tables, mismatch, claims_printed)
     if tuned_out is not None:
         tuned_lines, results["tuned"] = tuned_laws(tuned_out, quick, mismatch, workers, echo, store)
         c2_lines, results["tuned_c2"] = tuned_c2(tuned_out, quick, mismatch, workers, echo, store)
