@@ -65,10 +65,18 @@ TARGETS = (
     ),
     (
         "rimp_arm.studies.reproduce3",
-        ("_claim_a1", "_claim_a2", "_claim_b", "_claim_c", "_claim_c2", "_claims_d"),
+        (
+            "_claim_a1", "_claim_a2", "_claim_b", "_claim_c", "_claim_c2", "_claims_d",
+            "judge_c2_tuned", "printed_table",
+        ),
         "tests/test_section3.py",
     ),
-)
+    (
+        "rimp_arm.studies.claims.command",
+        ("sensitivity_lines",),
+        "tests/test_judge_sensitivity.py",
+    ),
+)  # fmt: skip
 #: mutants that cannot change behaviour: (module, function, description) -> reason
 EQUIVALENT: dict[tuple[str, str, str], str] = {}
 

@@ -121,6 +121,9 @@ def test_the_report_marks_the_choice_that_moves_the_verdict(tmp_path):
     assert "| `gain_factor` | 0.5 | FAILS |" in section and "**moved** |" in section
     assert "| `at_least` | 0.4 | UNDECIDED |" in section
     assert section.count("**moved**") == 1 + 1  # the legend's and the one row's
+    rows = {ln.split(" | ")[1]: ln for ln in section.splitlines() if ln.startswith(f"| {name} |")}
+    assert rows["`gain_factor`"].endswith("| **moved** |")  # the one that moved, marked
+    assert rows["`at_least`"].endswith("| no |")  # and the one that did not, not
     assert "Choices that move a verdict: gain_factor = 0.5." in section
     # the verdicts table lists the claim once; the variants are in verdicts.json
     table = report.split("## Verdicts")[1].split("## How to read")[0]
