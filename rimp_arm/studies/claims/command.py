@@ -243,22 +243,9 @@ def write_report(
         "",
         "## Verdicts",
         "",
-        "| claim | kind | verdict | nominal (95% interval) | threshold | family: passing "
-        "(95% interval) | needs | conditions | control |",
-        "|---|---|---|---|---|---|---|---|---|",
+        *verdict_table(results, conditions=True),
     ]
     headline = [r for r in results if not r.declaration.get("variant_of")]
-    for r in headline:
-        d, j = r.declaration, r.judgement
-        op, x = next(iter(d["threshold"].items()))
-        verdict = f"**{r.verdict}**" + (" (quick)" if r.quick else "")
-        verdict += f" ({r.reason})" if r.reason else ""
-        lines.append(
-            f"| {r.name} | {_KIND[d['kind']]} | {verdict} | {_interval(j.nominal)} "
-            f"| {op.replace('_', ' ')} {x:g} "
-            f"| {_share(j.family)} | >= {d['family_share']:g} | {j.family['n']} "
-            f"| {_control_word(r)} |"
-        )
     lines += [
         "",
         "## How to read the verdicts",
@@ -301,13 +288,15 @@ def write_report(
     write_json_atomic(out / VERDICTS, blob)
 
 
-def verdict_table(results: Sequence[ClaimResult]) -> list[str]:
-    """The verdicts as a Markdown table (the declared claims; no wall times, so that a
-    report quoting it is the same however it was run)."""
+def verdict_table(results: Sequence[ClaimResult], conditions: bool = False) -> list[str]:
+    """The verdicts of the declared claims (not their sensitivity rows) as a Markdown table,
+    with a column of the conditions judged when `conditions`; no wall times, so that a report
+    quoting it is the same however it was run."""
+    n_head, n_sep = (" conditions |", "---|") if conditions else ("", "")
     lines = [
         "| claim | kind | verdict | nominal (95% interval) | threshold | family: passing "
-        "(95% interval) | needs | control |",
-        "|---|---|---|---|---|---|---|---|",
+        f"(95% interval) | needs |{n_head} control |",
+        f"|---|---|---|---|---|---|---|{n_sep}---|",
     ]
     for r in results:
         if r.declaration.get("variant_of"):
@@ -316,10 +305,11 @@ def verdict_table(results: Sequence[ClaimResult]) -> list[str]:
         op, x = next(iter(d["threshold"].items()))
         verdict = f"**{r.verdict}**" + (" (quick)" if r.quick else "")
         verdict += f" ({r.reason})" if r.reason else ""
+        n = f" {j.family['n']} |" if conditions else ""
         lines.append(
             f"| {r.name} | {_KIND[d['kind']]} | {verdict} | {_interval(j.nominal)} "
             f"| {op.replace('_', ' ')} {x:g} | {_share(j.family)} | >= {d['family_share']:g} "
-            f"| {_control_word(r)} |"
+            f"|{n} {_control_word(r)} |"
         )
     return lines
 
