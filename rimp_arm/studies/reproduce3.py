@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import functools
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -667,29 +667,57 @@ TUNE_BUDGET = {"trials": 32, "batch": 16}
 TUNE_BUDGET_QUICK = {"trials": 8, "batch": 8}
 
 
-def _tune_law(out: Path, label: str, quick: bool, mismatch: float, workers: int | None, echo):
-    """One adaptive law tuned under the report's budget (its study in out/tune/<law>)."""
+def _tune3(
+    out: Path, label: str, quick: bool, mismatch: float, workers, echo,
+    folder: str, heldout: Sequence[str], objective: str, extra: Callable[[str], dict],
+):  # fmt: skip
+    """One of section 3's laws tuned under the report's budget on TUNE_TRAIN, from K(0) =
+    mismatch K*, with the --set keys extra(law) (its study in out/<folder>/<law>, made anew)."""
     import shutil
 
     from rimp_arm.studies import tune as T
 
     law = next(law for lab, law, _ in LAWS3 if lab == label)
-    where = out / "tune" / law
+    where = out / folder / law
     shutil.rmtree(where, ignore_errors=True)  # this report's own study, made anew
     start = {f"controller.{k}": v for k, v in start_gains(law, mismatch).items()}
     over = {"scenario.duration": 4.0} if quick else {}
     return T.tune(
         law,
         TUNE_TRAIN,
-        TUNE_HELDOUT,
-        "rms_e",
+        heldout,
+        objective,
         T.declared_space(law),
         where,
         **(TUNE_BUDGET_QUICK if quick else TUNE_BUDGET),
-        overrides={**start, **over},
+        overrides={**start, **extra(law), **over},
         workers=workers or 0,
         echo=echo,
     )
+
+
+def _tune_law(out: Path, label: str, quick: bool, mismatch: float, workers: int | None, echo):
+    """One adaptive law tuned for RMS e (its study in out/tune/<law>)."""
+    return _tune3(
+        out, label, quick, mismatch, workers, echo, "tune", TUNE_HELDOUT, "rms_e", lambda _: {}
+    )
+
+
+def _kept_tunings(tune, group, labels, out, quick, mismatch, workers, echo, store) -> dict:
+    """{label: TuneResult} of `tune(out, label, quick, mismatch, workers, echo)` for each
+    label in order, each kept in `store` (when given) as it finishes; one kept there is not
+    tuned again."""
+    what = {label: (tune, label, quick, mismatch) for label in labels}  # its identity
+    kept = store.load(group, what) if store is not None else {}
+    done = {}
+    for label in labels:
+        res = kept.get(label)
+        if res is None:
+            res = tune(out, label, quick, mismatch, workers, echo)
+            if store is not None:
+                store.put(group, label, what[label], res)
+        done[label] = res
+    return done
 
 
 def tuned_laws(
@@ -706,16 +734,10 @@ def tuned_laws(
     from rimp_arm.studies import tune as T
 
     budget = TUNE_BUDGET_QUICK if quick else TUNE_BUDGET
-    group = "section 3 tuning"
-    what = {label: (_tune_law, label, quick, mismatch) for label in ADAPTIVE}  # its identity
-    kept = store.load(group, what) if store is not None else {}
+    args = (out, quick, mismatch, workers, echo, store)
+    tuned = _kept_tunings(_tune_law, "section 3 tuning", ADAPTIVE, *args)
     rows, blob = [], {}
-    for label in ADAPTIVE:
-        res = kept.get(label)
-        if res is None:
-            res = _tune_law(out, label, quick, mismatch, workers, echo)
-            if store is not None:
-                store.put(group, label, what[label], res)
+    for label, res in tuned.items():
         blob[label] = {"best": res.best, "table": res.table, "trials": res.ntrials}
 
         def fmt(v: float) -> str:
@@ -754,29 +776,14 @@ C2_BASELINES = ("computed torque", "Slotine-Li", "Seraji 1989", "PD + gravity")
 
 
 def _tune_c2(out: Path, label: str, quick: bool, mismatch: float, workers: int | None, echo):
-    """One of (c')'s laws tuned for the tool path under the report's budget (the adaptive
-    ones with the prefilter, from K(0) = mismatch K*, as (c') judges them)."""
-    import shutil
+    """One of (c')'s laws tuned for the tool path (the adaptive ones with the prefilter, as
+    (c') judges them; its study in out/tune_c2/<law>)."""
 
-    from rimp_arm.studies import tune as T
+    def prefilter(law: str) -> dict[str, Any]:
+        return {"controller.prefilter": True} if "prefilter" in REGISTRY[law].params else {}
 
-    law = next(law for lab, law, _ in LAWS3 if lab == label)
-    where = out / "tune_c2" / law
-    shutil.rmtree(where, ignore_errors=True)
-    start = {f"controller.{k}": v for k, v in start_gains(law, mismatch).items()}
-    pre = {"controller.prefilter": True} if "prefilter" in REGISTRY[law].params else {}
-    over = {"scenario.duration": 4.0} if quick else {}
-    return T.tune(
-        law,
-        TUNE_TRAIN,
-        (C2_HELDOUT,),
-        "tool_mm",
-        T.declared_space(law),
-        where,
-        **(TUNE_BUDGET_QUICK if quick else TUNE_BUDGET),
-        overrides={**start, **pre, **over},
-        workers=workers or 0,
-        echo=echo,
+    return _tune3(
+        out, label, quick, mismatch, workers, echo, "tune_c2", (C2_HELDOUT,), "tool_mm", prefilter
     )
 
 
@@ -810,16 +817,10 @@ def tuned_c2(
 
     budget = TUNE_BUDGET_QUICK if quick else TUNE_BUDGET
     labels = [*ADAPTIVE, *(b for b in C2_BASELINES if any(lab == b for lab, _, _ in LAWS3))]
-    group = "section 3 tuning (c')"
-    what = {label: (_tune_c2, label, quick, mismatch) for label in labels}
-    kept = store.load(group, what) if store is not None else {}
+    args = (out, quick, mismatch, workers, echo, store)
+    tuned = _kept_tunings(_tune_c2, "section 3 tuning (c')", labels, *args)
     rows, blob, tool = [], {}, {}
-    for label in labels:
-        res = kept.get(label)
-        if res is None:
-            res = _tune_c2(out, label, quick, mismatch, workers, echo)
-            if store is not None:
-                store.put(group, label, what[label], res)
+    for label, res in tuned.items():
         blob[label] = {"best": res.best, "table": res.table, "trials": res.ntrials}
         v = res.table[C2_HELDOUT]["tuned"]
         tool[label] = float("inf") if v >= T.PENALTY["minimize"] else v
