@@ -28,30 +28,13 @@ DECENTRALISED = [n for n, c in REGISTRY.items() if not c.needs_model]
 
 @pytest.mark.parametrize("name", DECENTRALISED)
 def test_decentralised(name):
-    """Perturbing joint j's measurement (encoder and tachometer) and reference leaves joint
-    i's output unchanged, over several intervals (internal state included)."""
-    rng = np.random.default_rng(1)
-    a = REGISTRY[name](0.05, 3, LSB)
-    b = REGISTRY[name](0.05, 3, LSB)
-    a.reset(2)
-    b.reset(2)
-    changed_any = False
-    for _ in range(6):
-        psi = rng.normal(0, 0.1, (2, 3))
-        ref = psi[..., None] + rng.normal(0, 0.02, (2, 3, 1 + a.preview))
-        psi_b, ref_b = psi.copy(), ref.copy()
-        psi_b[:, 1] += 0.05  # perturb joint 1 only
-        ref_b[:, 1] -= 0.03
-        if a.uses_velocity:
-            v = rng.normal(0, 0.5, (2, 3))
-            v_b = v.copy()
-            v_b[:, 1] += 0.2
-            a.observe(v)
-            b.observe(v_b)
-        ua, ub = a.step(psi, ref, 50), b.step(psi_b, ref_b, 50)
-        np.testing.assert_array_equal(ua[..., [0, 2]], ub[..., [0, 2]])
-        changed_any |= not np.array_equal(ua[..., 1], ub[..., 1])
-    assert changed_any  # the perturbation did reach joint 1
+    """Perturbing joint 1's measurement (encoder and tachometer) and reference leaves joints
+    0 and 2's outputs unchanged, over 6 intervals (internal state included), and does reach
+    joint 1: the check a user's law file must pass too (`config.laws`, whose negative
+    controls, a coupled and a deaf law, are in tests/test_file_law.py)."""
+    from rimp_arm.config.laws import decentralisation_problem
+
+    assert decentralisation_problem(REGISTRY[name]) == ""
 
 
 def test_law_24_hand_computed():

@@ -135,14 +135,9 @@ def test_a_missing_file_or_an_unknown_name_is_refused(tmp_path):
         resolve_law("nope")
 
 
-def test_the_decentralisation_check_passes_every_bundled_law_and_fails_a_coupled_one(tmp_path):
-    """The check a user's law must pass is the suite's own: every bundled decentralised law
-    passes it (its negative control: the coupled law above fails it)."""
-    from rimp_arm.controllers import REGISTRY
-
-    for name, cls in REGISTRY.items():
-        if not cls.needs_model and not name.endswith(".py"):
-            assert decentralisation_problem(cls) == "", name
+def test_the_decentralisation_check_fails_a_coupled_law(tmp_path):
+    """The check a user's law must pass is the one every bundled law passes
+    (`test_engine.py::test_decentralised`); its negative control: a coupled law fails it."""
     coupled = resolve_law.__globals__["_import"](_file(tmp_path, COUPLED, "c.py"), "c", "")
     assert "changing joint 1" in decentralisation_problem(coupled.Coupled)
 
