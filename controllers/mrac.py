@@ -189,6 +189,17 @@ class ModelReferenceLaw(ContinuousController):
         # instance attribute: the engine gives this many reference samples beyond r(t_k)
         self.preview = 2 if self.values.get("prefilter", False) else 0
 
+    @classmethod
+    def start_values(cls, mismatch: float) -> dict[str, Any]:
+        """Parameters that start the law at K(0) = mismatch x K* (the defaults are K* at
+        `home`, J_nominal phi_0), and the augmented error's J at the plant's nominal: from
+        K(0) = 0.5 K* the law's default K_p(0) a would be half the inertia."""
+        keys = ("kp", "kv", "ki") if cls.integral else ("kp", "kv")
+        out: dict[str, Any] = {k: [mismatch * v for v in cls.params[k].default] for k in keys}
+        if "j_nom" in cls.params:
+            out["j_nom"] = list(J_NOMINAL)
+        return out
+
     # --- pieces ---------------------------------------------------------------
 
     def k0(self) -> np.ndarray:

@@ -276,8 +276,48 @@ BAD = [
     ("statistic", _body(statistic='"within_2lsb"'), "statistic: must be a per-joint metric"),
     (
         "window",
-        _body(statistic='"rms_error_lsb"', window='"after_settle"'),
-        'window: must be "run" | "before_event" | "after_event"',
+        _body(statistic='"rms_current"', window='"after_settle"'),
+        'window: must be "run" (the windows rms_current is computed over)',
+    ),
+    (
+        "window span",
+        _body(statistic='"rms_error_lsb"', window="[3.0, 1.0]"),
+        "window: must be [t0, t1] in s with 0 <= t0 < t1, got [3.0, 1.0]",
+    ),
+    (
+        "window span of a 1 kHz figure",
+        _body(statistic='"rms_current"', window="[1.0, 3.0]"),
+        "window: must be a named window for rms_current ([t0, t1] needs a metric",
+    ),
+    (
+        "window beyond the run",
+        _body(statistic='"rms_error_lsb"', window="[1.0, 30.0]"),
+        "window: must be [t0, t1] within the run of pressure_drop",
+    ),
+    (
+        "joints",
+        _body(joints='"wrist"'),
+        "joints: must be \"worst\" (the joint least favourable to the claim), \"most\"",
+    ),
+    (
+        "relative share",
+        _body(relative_to='{ law = "classical_p" }'),
+        "statistic: must be for a claim relative to another run, one of max_abs_error_lsb",
+    ),
+    (
+        "relative to nothing",
+        _body(statistic='"rms_error_lsb"', at_least=None, at_most="1.0", relative_to="{}"),
+        "[claim.relative_to]: must be a table: law",
+    ),
+    (
+        "swap without a reference",
+        _body(control="{ swap = true }"),
+        "[claim.control].swap: must be left out unless the claim is relative",
+    ),
+    (
+        "start gains of a sampled law",
+        _body(start_gains="0.5"),
+        "start_gains: must be left out: fixed_p is not a model-reference law",
     ),
     ("both thresholds", _body(at_most="0.5"), "at_least / at_most: give exactly one"),
     ("no threshold", _body(at_least=None), "got neither"),

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from rimp_arm.controllers import REGISTRY
-from rimp_arm.controllers.mrac import A_DEFAULT_S2, B_DEFAULT_S, J_NOMINAL, ModelReferenceLaw
+from rimp_arm.controllers.mrac import A_DEFAULT_S2, B_DEFAULT_S, ModelReferenceLaw
 from rimp_arm.engine.loading import load_batch
 from rimp_arm.engine.runner import RunResult, load_for_run, run_scenario
 from rimp_arm.model import JOINTS, physics_timestep
@@ -77,17 +77,10 @@ WORSE_LIMIT = 1.5
 
 
 def start_gains(law: str, mismatch: float) -> dict[str, Any]:
-    """K(0) = mismatch x the law's defaults (the defaults are K* at `home`, J_nominal phi_0)."""
+    """K(0) = mismatch x K* of a model-reference law (`ModelReferenceLaw.start_values`),
+    {} for any other law."""
     cls = REGISTRY[law]
-    if not issubclass(cls, ModelReferenceLaw):
-        return {}
-    keys = ("kp", "kv", "ki") if cls.integral else ("kp", "kv")
-    out = {k: [mismatch * v for v in cls.params[k].default] for k in keys}
-    if "j_nom" in cls.params:
-        # the augmented error's J is the plant's nominal, not K_p(0) a (the law's default,
-        # the J the start gains match): from K(0) = 0.5 K* that would be half the inertia
-        out["j_nom"] = list(J_NOMINAL)
-    return out
+    return cls.start_values(mismatch) if issubclass(cls, ModelReferenceLaw) else {}
 
 
 def run3(

@@ -77,6 +77,25 @@ STATISTIC_WINDOWS: dict[str, tuple[str, ...]] = {
     "saturation_fraction": ("run",),
     "rms_model_error_lsb": ("run",),
 }
+#: the metrics the judge can also compute itself, over any window (a declared span
+#: [t0, t1] s too), from the per-instant series a run keeps (`judge.series`), with the
+#: engine's own expressions (`judge.per_joint`)
+SERIES_METRICS = (
+    "within_1lsb", "max_abs_error_lsb", "rms_error_lsb", "rms_error_rad", "rms_model_error_lsb",
+)  # fmt: skip
+#: figures of a whole run (one value, not per joint) a claim may judge: the engine's
+#: tool-path RMS (the simulated tool against the reference path, mm)
+RUN_METRICS = ("tool_path_rms_mm",)
+#: metrics a claim relative to another run may judge (a ratio of shares is not declared:
+#: "twice as often within 1 LSB" is no claim of the paper)
+RATIO_METRICS = (
+    "max_abs_error_lsb", "rms_error_lsb", "rms_error_rad", "rms_model_error_lsb",
+    "rms_current", "tool_path_rms_mm",
+)  # fmt: skip
+#: how the joints decide: the joint least favourable to the claim, the claim on most
+#: joints (more than half: the value of the joint at rank n // 2 from the favourable end),
+#: or one joint by name
+JOINT_RULES = ("worst", "most")
 #: the engine's own names of the after-settle figures, read as (statistic, window)
 ENGINE_ALIASES = {
     "within_1lsb_after_settle": ("within_1lsb", "after_settle"),
@@ -86,13 +105,17 @@ ENGINE_ALIASES = {
 CLAIM_KEYS = (
     "name", "law", "scenario", "statistic", "window", "event", "at_least", "at_most",
     "conditions", "family_share", "seed", "overrides", "family", "control", "quote", "source",
-    "kind", "sensitivity",
+    "kind", "sensitivity", "joints", "relative_to", "start_gains",
 )  # fmt: skip
+#: the keys of [claim.relative_to] beside --set keys
+RELATIVE_KEYS = ("law", "window", "event")
 #: the choices a [claim.sensitivity] table may vary beside --set keys: the claim's own keys
 #: (the threshold, the window, the share) and `gain_factor`, a factor on the law's gains
 #: that follow the plant (`Param.tune_scale`: K_p of (24), (22), K_p0 of (25), K of the
 #: classical P), as the tuner scales them
-SENSITIVITY_CLAIM_KEYS = ("at_least", "at_most", "window", "family_share", "gain_factor")
+SENSITIVITY_CLAIM_KEYS = (
+    "at_least", "at_most", "window", "family_share", "gain_factor", "start_gains",
+)  # fmt: skip
 #: the most variants a claim may declare (each is judged as a claim of its own)
 MAX_VARIANTS = 64
 KINDS = ("paper", "observation")
@@ -129,34 +152,63 @@ class Threshold:
     value: float
 
 
+Window = str | tuple[float, float]
+
+
 @dataclass(frozen=True)
 class Statistic:
-    """A per-joint metric of the engine over a window, judged on every joint: the joint
-    least favourable to the claim decides (the smallest value for `at_least`, the largest
-    for `at_most`)."""
+    """A per-joint metric of the engine over a window, judged on every joint: `joints`
+    says which decides ("worst": the joint least favourable to the claim, the smallest
+    value for `at_least`, the largest for `at_most`; "most": the claim on more than half
+    the joints; or a joint's name). A window (t0, t1) is the sampling instants
+    t0 < t_k <= t1 (s), computed by the judge from the run's series. A metric of
+    RUN_METRICS is one value for the run (the joints do not enter)."""
 
-    metric: str  # a key of STATISTIC_WINDOWS (an engine per-joint metric)
-    window: str = "run"  # one of WINDOWS
+    metric: str  # a key of STATISTIC_WINDOWS or RUN_METRICS
+    window: Window = "run"  # one of WINDOWS, or (t0, t1) in s
     event: int = 0  # the event of before_event / after_event (its index in the file)
+    joints: str = "worst"  # JOINT_RULES or a joint's name
+
+    @property
+    def from_series(self) -> bool:
+        """Whether the judge computes it from the run's per-instant series (a window the
+        engine does not compute this metric over)."""
+        return self.metric not in RUN_METRICS and self.window not in STATISTIC_WINDOWS.get(
+            self.metric, ()
+        )
 
     def engine_key(self) -> str:
         """Where the engine's metrics dict holds it, e.g. joints.<joint>.within_1lsb or
-        events.0.after.within_1lsb (one value per joint)."""
+        events.0.after.within_1lsb (one value per joint); for a statistic the judge
+        computes from the series, what it is computed from."""
+        if self.metric in RUN_METRICS:
+            return self.metric
+        if self.from_series:
+            what = "r - psi" if self.metric != "rms_model_error_lsb" else "y - psi"
+            return f"the judge's, from {what} at the sampling instants"
         if self.window == "run":
             return f"joints.<joint>.{self.metric}"
         if self.window == "after_settle":
             return f"joints.<joint>.{self.metric}_after_settle"
-        when = self.window.removesuffix("_event")
+        when = str(self.window).removesuffix("_event")
         return f"events.{self.event}.{when}.{self.metric}"
 
     def describe(self) -> str:
-        where = {
-            "run": "every sampling instant of the run",
-            "after_settle": "the sampling instants after [metrics].settle",
-            "before_event": f"the [metrics].window s before event {self.event}",
-            "after_event": f"the [metrics].window s after event {self.event}",
-        }[self.window]
+        if isinstance(self.window, tuple):
+            where = f"the sampling instants {self.window[0]:g} < t <= {self.window[1]:g} s"
+        else:
+            where = {
+                "run": "every sampling instant of the run",
+                "after_settle": "the sampling instants after [metrics].settle",
+                "before_event": f"the [metrics].window s before event {self.event}",
+                "after_event": f"the [metrics].window s after event {self.event}",
+            }[self.window]
+        if self.metric in RUN_METRICS:
+            where = "the run (every physics step)"
         return f"{self.metric} over {where} (`{self.engine_key()}`)"
+
+    def window_json(self) -> Any:
+        return list(self.window) if isinstance(self.window, tuple) else self.window
 
 
 @dataclass(frozen=True)
@@ -180,6 +232,13 @@ class Family:
     factors: tuple[Factor, ...] = ()
     conditions: int = DEFAULT_CONDITIONS
     seed: int = 0
+    #: the family's scenarios (paths), cycled: condition i runs scenarios[i % k] (each
+    #: path the same share, whatever n); () = the claim's scenario only
+    scenarios: tuple[str, ...] = ()
+
+    def scenario_of(self, i: int, nominal: str) -> str:
+        """The scenario condition i runs."""
+        return self.scenarios[i % len(self.scenarios)] if self.scenarios else nominal
 
     def draw(self, n: int | None = None, timestep: float | None = None) -> dict[str, list]:
         """{key: n values}: the first n of the `conditions` draws; drawn event times are
@@ -208,6 +267,39 @@ class Control:
 
     law: str | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    #: the comparison reversed: the claim's law and its reference exchange places (a claim
+    #: that law A beats law B must not also find that B beats A)
+    swap: bool = False
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What a relative claim compares with, at the same condition: the run with `law`
+    (None: the claim's) and the claim's --set keys, less the controller parameters that
+    law lacks, then `overrides`; its statistic over `window` (None: the claim's). The
+    claim's statistic is then the ratio, joint by joint, of the claim's run's to this
+    one's."""
+
+    law: str | None = None
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    window: Window | None = None
+    event: int = 0
+
+    def statistic(self, stat: Statistic) -> Statistic:
+        """The reference's statistic: the claim's, over the reference's window."""
+        if self.window is None:
+            return stat
+        return Statistic(stat.metric, self.window, self.event, stat.joints)
+
+    def same_run(self) -> bool:
+        """Whether the reference is the claim's own run (another window of it)."""
+        return self.law is None and not self.overrides
+
+    def to_json(self) -> dict[str, Any]:
+        w = list(self.window) if isinstance(self.window, tuple) else self.window
+        return {"law": self.law, "overrides": dict(self.overrides), "window": w} | (
+            {"event": self.event} if str(w).endswith("_event") else {}
+        )
 
 
 @dataclass(frozen=True)
@@ -234,6 +326,11 @@ class Claim:
     #: a sensitivity variant: the claim it varies, and (choice, value) as declared
     variant_of: str = ""
     variant: tuple[str, str] = ()
+    #: the reference of a relative claim (the statistic is the ratio to it), or None
+    relative_to: Reference | None = None
+    #: K(0) = start_gains x K* for a model-reference law (its own and the reference's and
+    #: the control's runs, each law its own K*; `ModelReferenceLaw.start_values`), or None
+    start_gains: float | None = None
 
     @property
     def seed(self) -> int:
@@ -242,32 +339,60 @@ class Claim:
     def declaration(self) -> dict[str, Any]:
         """The claim as JSON data (what its cached result is keyed by, with the scenario
         file's text and the versions: `key`)."""
-        return {
-            "name": self.name,
-            "law": self.law,
-            "scenario": self.scenario,
-            "statistic": {"metric": self.statistic.metric, "window": self.statistic.window}
-            | ({"event": self.statistic.event} if self.statistic.window.endswith("event") else {}),
-            "threshold": {self.threshold.op: self.threshold.value},
-            "conditions": self.family.conditions,
-            "family_share": self.family_share,
-            "seed": self.family.seed,
-            "family": {
-                f.key: [f.lo, f.hi] + (["integer"] if f.integer else [])
-                for f in self.family.factors
-            },
-            "overrides": dict(self.overrides),
-            "control": None
-            if self.control is None
-            else {"law": self.control.law, "overrides": dict(self.control.overrides)},
-            "quote": self.quote,
-            "source": self.source,
-            "kind": self.kind,
-        } | (
-            {"variant_of": self.variant_of, "variant": list(self.variant)}
-            if self.variant_of
-            else {}
+        return (
+            {
+                "name": self.name,
+                "law": self.law,
+                "scenario": self.scenario,
+                "statistic": {
+                    "metric": self.statistic.metric,
+                    "window": self.statistic.window_json(),
+                }
+                | (
+                    {"event": self.statistic.event}
+                    if str(self.statistic.window).endswith("event")
+                    else {}
+                )
+                | ({"joints": self.statistic.joints} if self.statistic.joints != "worst" else {}),
+                "threshold": {self.threshold.op: self.threshold.value},
+                "conditions": self.family.conditions,
+                "family_share": self.family_share,
+                "seed": self.family.seed,
+                "family": {
+                    f.key: [f.lo, f.hi] + (["integer"] if f.integer else [])
+                    for f in self.family.factors
+                },
+                "overrides": dict(self.overrides),
+                "control": None
+                if self.control is None
+                else {"law": self.control.law, "overrides": dict(self.control.overrides)}
+                | ({"swap": True} if self.control.swap else {}),
+                "quote": self.quote,
+                "source": self.source,
+                "kind": self.kind,
+            }
+            | (
+                {"variant_of": self.variant_of, "variant": list(self.variant)}
+                if self.variant_of
+                else {}
+            )
+            | ({"relative_to": self.relative_to.to_json()} if self.relative_to else {})
+            | ({"start_gains": self.start_gains} if self.start_gains is not None else {})
+            | ({"scenarios": list(self.family.scenarios)} if self.family.scenarios else {})
         )
+
+    def runs_of(self, law: str, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The --set keys of a run of `law` for this claim: K(0) (`start_gains`), then the
+        claim's overrides less the controller parameters `law` lacks, then `extra`."""
+        over = control_overrides(self.overrides, dict(extra or {}), law)
+        return start_overrides(law, self.start_gains) | over
+
+    def scenario_texts(self) -> list[str]:
+        """The text of every scenario file the claim runs (the nominal one, the family's)."""
+        from rimp_arm.config.scenario import read_text, resolve
+
+        names = dict.fromkeys([self.scenario, *self.family.scenarios])
+        return [read_text(resolve(n)) for n in names]
 
     def key(self, quick: bool) -> str:
         """A hash of everything the claim's result depends on: the declaration, the
@@ -282,7 +407,9 @@ class Claim:
         blob = {
             "layout": RESULT_LAYOUT,
             "claim": self.declaration(),
-            "scenario_text": read_text(resolve(self.scenario)),
+            "scenario_text": read_text(resolve(self.scenario))
+            if not self.family.scenarios
+            else self.scenario_texts(),
             "quick": quick,
             "versions": [__version__, mujoco.__version__, np.__version__, arch.__version__],
         }
@@ -422,6 +549,7 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
     scenario = _scenario(raw, where, path)
     statistic = _statistic(raw, where, law)
     threshold = _threshold(raw, where, statistic)
+    start = _start_gains(raw, where, law)
     conditions = raw.get("conditions", DEFAULT_CONDITIONS)
     if (
         isinstance(conditions, bool)
@@ -445,6 +573,7 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
         raise where.error("[claim.family]", 'a table of "--set key" = [lo, hi]', family_raw)
     family_raw = _flat(family_raw)
     seed = _seed(raw, family_raw, where)
+    paths = _family_scenarios(family_raw.pop("scenario", None), where, path)
     texts = {}
     for key in ("quote", "source"):
         texts[key] = raw.get(key, "")
@@ -457,12 +586,18 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
         )
     notes: list[str] = []
     overrides = _overrides(raw.get("overrides", {}), "overrides", where, notes)
-    base = _load(scenario, overrides, law, where, "overrides")
-    factors = _factors(family_raw, scenario, overrides, law, base, where, notes)
-    family = Family(tuple(factors), conditions, seed)
-    control = _control(raw.get("control"), where, scenario, overrides, law, family, notes)
-    _check_draws(scenario, overrides, law, family, where, "[claim.family]")
-    _check_window(statistic, base, where)
+    own = start_overrides(law, start) | overrides
+    base = _load(scenario, own, law, where, "overrides")
+    factors = []
+    for scn in dict.fromkeys([scenario, *paths]):  # every path takes every factor
+        b = base if scn == scenario else _load(scn, own, law, where, "[claim.family].scenario")
+        factors = _factors(family_raw, scn, own, law, b, where, notes if scn == scenario else [])
+        _check_window(statistic, b, where)
+    family = Family(tuple(factors), conditions, seed, paths)
+    runs = _Runs(scenario, family, overrides, start, where)
+    reference = _reference(raw.get("relative_to"), where, runs, law, statistic, notes)
+    control = _control(raw.get("control"), where, runs, law, family, notes, reference)
+    runs.check(law, {}, "[claim.family]")
     return Claim(
         name=name,
         law=law,
@@ -479,6 +614,8 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
         file=str(path),
         index=index,
         notes=tuple(notes),
+        relative_to=reference,
+        start_gains=start,
     )
 
 
@@ -609,11 +746,11 @@ def _scenario(raw: Mapping[str, Any], where: _Where, path: Path) -> str:
 
 def _statistic(raw: Mapping[str, Any], where: _Where, law: str) -> Statistic:
     metric = raw.get("statistic")
-    names = [*STATISTIC_WINDOWS, *ENGINE_ALIASES]
+    names = [*STATISTIC_WINDOWS, *ENGINE_ALIASES, *RUN_METRICS]
     if metric not in names:
         raise where.error(
             "statistic",
-            "a per-joint metric of the engine: " + ", ".join(names),
+            "a per-joint metric of the engine, or a figure of the run: " + ", ".join(names),
             metric,
             got="statistic" in raw,
         )
@@ -628,36 +765,124 @@ def _statistic(raw: Mapping[str, Any], where: _Where, law: str) -> Statistic:
             )
         window = implied
     if window is None:  # after settle where the engine has it: claims are not about the start
-        window = "after_settle" if "after_settle" in STATISTIC_WINDOWS[metric] else "run"
-    if window not in STATISTIC_WINDOWS[metric]:
-        allowed = STATISTIC_WINDOWS[metric]
+        window = "after_settle" if "after_settle" in _windows(metric) else "run"
+    window, event = _window(window, raw.get("event"), "event" in raw, metric, where, "")
+    _check_metric_law(metric, law, where, "statistic")
+    joints = raw.get("joints", "worst")
+    from rimp_arm.model import JOINTS
+
+    if joints not in (*JOINT_RULES, *JOINTS) or (metric in RUN_METRICS and joints != "worst"):
+        allowed = (
+            '"worst" or left out (a figure of the run has no joints)'
+            if metric in RUN_METRICS
+            else '"worst" (the joint least favourable to the claim), "most" (more than half '
+            "the joints) or a joint's name: " + ", ".join(JOINTS)
+        )
+        raise where.error("joints", allowed, joints)
+    return Statistic(metric, window, event, joints)
+
+
+def _windows(metric: str) -> tuple[str, ...]:
+    """The named windows a metric may be judged over."""
+    if metric in RUN_METRICS:
+        return ("run",)
+    return WINDOWS if metric in SERIES_METRICS else STATISTIC_WINDOWS[metric]
+
+
+def _window(
+    window: Any, event: Any, has_event: bool, metric: str, where: _Where, label: str
+) -> tuple[Window, int]:
+    """A window as declared: a named one the metric allows, or [t0, t1] in s (instants
+    t0 < t <= t1) for a metric of the per-instant series; and its event."""
+    key = f"{label}.window" if label else "window"
+    if isinstance(window, list):
+        if metric not in SERIES_METRICS:
+            raise where.error(
+                key,
+                f"a named window for {metric} ([t0, t1] needs a metric of the sampling "
+                "instants: " + ", ".join(SERIES_METRICS) + ")",
+                window,
+            )
+        if not (len(window) == 2 and all(_num(t) for t in window) and 0 <= window[0] < window[1]):
+            raise where.error(key, "[t0, t1] in s with 0 <= t0 < t1", window)
+        window = (float(window[0]), float(window[1]))
+    elif window not in _windows(metric):
+        span = " | [t0, t1] (s)" if metric in SERIES_METRICS else ""
         raise where.error(
-            "window",
-            " | ".join(f'"{w}"' for w in allowed)
-            + f" (the windows the engine computes {metric} over)",
+            key,
+            " | ".join(f'"{w}"' for w in _windows(metric))
+            + span
+            + f" (the windows {metric} is computed over)",
             window,
         )
-    event = raw.get("event", 0)
-    if "event" in raw and not window.endswith("_event"):
-        raise where.error(
-            "event", 'left out unless window = "before_event" or "after_event"', event
-        )
+    ekey = f"{label}.event" if label else "event"
+    if has_event and not str(window).endswith("_event"):
+        raise where.error(ekey, 'left out unless window = "before_event" or "after_event"', event)
+    event = 0 if event is None else event
     if isinstance(event, bool) or not isinstance(event, int) or event < 0:
         raise where.error(
-            "event", "the index of an [[events]] table of the scenario (0 = the first)", event
+            ekey, "the index of an [[events]] table of the scenario (0 = the first)", event
         )
+    return window, event
+
+
+def _check_metric_law(metric: str, law: str, where: _Where, key: str) -> None:
     if metric == "rms_model_error_lsb":
-        from rimp_arm.controllers import REGISTRY
+        from rimp_arm.config.laws import resolve_law
         from rimp_arm.controllers.mrac import ModelReferenceLaw
 
-        if not issubclass(REGISTRY[law], ModelReferenceLaw):
+        if not issubclass(resolve_law(law), ModelReferenceLaw):
             raise where.error(
-                "statistic",
+                key,
                 "a metric the law has (rms_model_error_lsb is a model-reference law's, "
                 f"y - psi of its model (7); {law} has none)",
                 metric,
             )
-    return Statistic(metric, window, event)
+
+
+def start_overrides(law: str, factor: float | None) -> dict[str, Any]:
+    """`controller.` keys starting a model-reference law at K(0) = factor x K*
+    (`ModelReferenceLaw.start_values`); {} for another law, or without a factor."""
+    if factor is None:
+        return {}
+    from rimp_arm.config.laws import resolve_law
+    from rimp_arm.controllers.mrac import ModelReferenceLaw
+
+    cls = resolve_law(law)
+    if not issubclass(cls, ModelReferenceLaw):
+        return {}
+    return {f"controller.{k}": v for k, v in cls.start_values(factor).items()}
+
+
+def _start_gains(raw: Mapping[str, Any], where: _Where, law: str) -> float | None:
+    if "start_gains" not in raw:
+        return None
+    v = raw["start_gains"]
+    if not _num(v) or not 0.0 < v <= 10.0:
+        raise where.error(
+            "start_gains", "a factor in (0, 10]: K(0) = factor x K* of a model-reference law", v
+        )
+    from rimp_arm.config.laws import resolve_law
+    from rimp_arm.controllers.mrac import ModelReferenceLaw
+
+    if not issubclass(resolve_law(law), ModelReferenceLaw):
+        raise where.error(
+            "start_gains", f"left out: {law} is not a model-reference law (it has no K*)", v
+        )
+    return float(v)
+
+
+def _family_scenarios(value: Any, where: _Where, path: Path) -> tuple[str, ...]:
+    """[claim.family].scenario: the paths the family's conditions cycle through."""
+    if value is None:
+        return ()
+    if not (isinstance(value, list) and value and all(isinstance(v, str) for v in value)):
+        raise where.error(
+            "[claim.family].scenario",
+            "a list of scenarios (bundled names or .toml paths) the conditions cycle through",
+            value,
+        )
+    return tuple(_scenario({"scenario": v}, where, path) for v in value)
 
 
 def _threshold(raw: Mapping[str, Any], where: _Where, stat: Statistic) -> Threshold:
@@ -802,14 +1027,102 @@ def _is_integer_key(scenario, overrides, law, key: str, lo: float, hi: float) ->
         return False
 
 
-def _control(raw, where, scenario, overrides, law, family, notes) -> Control | None:
+class _Runs:
+    """The runs a claim will make, checked before any: a law's --set keys (K(0), the
+    claim's, the side's own) on the nominal scenario and the family's draws on each of
+    its paths."""
+
+    def __init__(self, scenario, family: Family, overrides, start, where: _Where) -> None:
+        self.scenario, self.family, self.overrides = scenario, family, overrides
+        self.start, self.where = start, where
+
+    def over(self, law: str, extra: Mapping[str, Any]) -> dict[str, Any]:
+        return start_overrides(law, self.start) | control_overrides(self.overrides, extra, law)
+
+    def check(self, law: str, extra: Mapping[str, Any], label: str) -> None:
+        over = self.over(law, extra)
+        _load(self.scenario, over, law, self.where, label)
+        for scn in dict.fromkeys(self.family.scenarios or (self.scenario,)):
+            _check_draws(scn, over, law, self.family, self.where, label, self.scenario)
+
+    def check_window(self, stat: Statistic, law: str, extra: Mapping[str, Any]) -> None:
+        for scn in dict.fromkeys([self.scenario, *self.family.scenarios]):
+            base = _load(scn, self.over(law, extra), law, self.where, "window")
+            _check_window(stat, base, self.where)
+
+
+def _reference(
+    raw, where: _Where, runs: _Runs, law: str, stat: Statistic, notes
+) -> Reference | None:
+    if raw is None:
+        return None
+    label = "[claim.relative_to]"
+    if not isinstance(raw, dict) or not raw:
+        raise where.error(
+            label, 'a table: law = "NAME", window = ... and/or "--set key" = value', raw
+        )
+    if stat.metric not in RATIO_METRICS:
+        raise where.error(
+            "statistic",
+            "for a claim relative to another run, one of " + ", ".join(RATIO_METRICS)
+            + " (the ratio of the two runs' figures is judged)",
+            stat.metric,
+        )  # fmt: skip
+    table = _flat(raw)
+    ref_law = _law(table, where, "law") if "law" in table else None
+    window: Window | None = None
+    event = 0
+    if "window" in table:
+        window, event = _window(
+            table["window"], table.get("event"), "event" in table, stat.metric, where, label
+        )
+    elif "event" in table:
+        raise where.error(f"{label}.event", "left out unless the reference has its own window")
+    over = _overrides(
+        {k: v for k, v in table.items() if k not in RELATIVE_KEYS}, label, where, notes
+    )
+    for key in over:
+        if key in family_keys(runs.family):
+            raise ScenarioError(
+                f"{where}: {label}.{key}: drawn by the family; allowed: a key the family does "
+                "not draw (the reference runs at the same conditions)"
+            )
+    if ref_law is None and not over and window is None:
+        raise where.error(
+            label, "a law, a window or a --set key that differs from the claim's", raw
+        )
+    ref = Reference(ref_law, over, window, event)
+    other = ref_law or law
+    _check_metric_law(stat.metric, other, where, f"{label}.law")
+    if not ref.same_run():
+        runs.check(other, over, label)
+        dropped = sorted(set(runs.overrides) - set(control_overrides(runs.overrides, {}, other)))
+        if dropped:
+            notes.append(
+                f"the reference's law {other} has no {', '.join(dropped)}: left out of its runs"
+            )
+    runs.check_window(ref.statistic(stat), other, over)
+    return ref
+
+
+def _control(raw, where: _Where, runs: _Runs, law, family, notes, reference) -> Control | None:
     if raw is None:
         return None
     if not isinstance(raw, dict) or not raw:
         raise where.error(
-            "[claim.control]", 'a table: law = "NAME" and/or "--set key" = value', raw
+            "[claim.control]", 'a table: law = "NAME", "--set key" = value, or swap = true', raw
         )
     table = dict(raw)
+    if "swap" in table:
+        if table["swap"] is not True or len(table) > 1:
+            raise where.error("[claim.control].swap", "true, alone (the comparison reversed)", raw)
+        if reference is None:
+            raise where.error(
+                "[claim.control].swap",
+                "left out unless the claim is relative to another run ([claim.relative_to])",
+                True,
+            )
+        return Control(swap=True)
     ctrl_law = _law(table, where, "law") if "law" in table else None
     table.pop("law", None)
     over = _overrides(table, "[claim.control]", where, notes)
@@ -821,15 +1134,14 @@ def _control(raw, where, scenario, overrides, law, family, notes) -> Control | N
             )
     if ctrl_law is None and not over:
         raise where.error("[claim.control]", "a law or a --set key that changes the claim", raw)
-    merged = control_overrides(overrides, over, ctrl_law or law)
-    dropped = sorted(set(overrides) - set(merged))
+    merged = control_overrides(runs.overrides, over, ctrl_law or law)
+    dropped = sorted(set(runs.overrides) - set(merged))
     if dropped:
         notes.append(
             f"the control's law {ctrl_law} has no {', '.join(dropped)}: left out of its runs "
             "(as `--controller` drops parameters the new law does not have)"
         )
-    _load(scenario, merged, ctrl_law or law, where, "[claim.control]")
-    _check_draws(scenario, merged, ctrl_law or law, family, where, "[claim.control]")
+    runs.check(ctrl_law or law, over, "[claim.control]")
     return Control(ctrl_law, over)
 
 
@@ -853,14 +1165,30 @@ def family_keys(family: Family) -> list[str]:
     return [f.key for f in family.factors]
 
 
-def _check_draws(scenario, overrides, law, family: Family, where: _Where, label: str) -> None:
-    """Every drawn condition loads (load_batch validates each simulation as a run)."""
+def split(family: Family, nominal: str, n: int, overrides: Mapping[str, Any]) -> dict:
+    """{scenario: (the indices of the first n conditions it runs, their draws)}; the
+    event times drawn are rounded to that scenario's physics step."""
     from rimp_arm.config.scenario import scenario_timestep
+
+    out = {}
+    for scn in dict.fromkeys(family.scenarios or (nominal,)):
+        idx = [i for i in range(n) if family.scenario_of(i, nominal) == scn]
+        draws = family.draw(n, scenario_timestep(scn, overrides))
+        out[scn] = (idx, {k: [v[i] for i in idx] for k, v in draws.items()})
+    return out
+
+
+def _check_draws(
+    scenario, overrides, law, family: Family, where: _Where, label: str, nominal: str = ""
+) -> None:
+    """Every drawn condition loads (load_batch validates each simulation as a run)."""
     from rimp_arm.engine.loading import load_batch
 
     if not family.factors:
         return
-    draws = family.draw(timestep=scenario_timestep(scenario, overrides))
+    idx, draws = split(family, nominal or scenario, family.conditions, overrides)[scenario]
+    if not idx:
+        return
     try:
         load_batch(scenario, overrides, law, draws)
     except ScenarioError as exc:
@@ -868,7 +1196,16 @@ def _check_draws(scenario, overrides, law, family: Family, where: _Where, label:
 
 
 def _check_window(stat: Statistic, base, where: _Where) -> None:
-    """An event window needs the event; an after-settle window needs samples after it."""
+    """An event window needs the event; a window [t0, t1] must lie within the run."""
+    if isinstance(stat.window, tuple):
+        duration = float(base["scenario"]["duration"])
+        if stat.window[1] > duration:
+            raise where.error(
+                "window",
+                f"[t0, t1] within the run of {base.name} (0 to {duration:g} s)",
+                list(stat.window),
+            )
+        return
     if stat.window.endswith("_event"):
         n = len(base["events"])
         if stat.event >= n:

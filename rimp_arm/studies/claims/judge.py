@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +55,35 @@ def worst(op: str, values: list[float]) -> tuple[float, int]:
     return float(v[j]), j
 
 
+def pick(op: str, rule: str, values: list[float], names: list[str]) -> tuple[float, int]:
+    """(the value that decides, its joint's index) under the statistic's `joints` rule:
+    "worst" (`worst`); "most": the joint at rank n // 2 from the most favourable (the
+    claim holds on more than half the joints iff it holds there), a joint without a figure
+    ranked least favourable; a joint's name: that joint (NaN if it has no figure)."""
+    if rule == "worst":
+        return worst(op, values)
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return math.nan, -1
+    if rule == "most":
+        bad = -np.inf if op == "at_least" else np.inf
+        ranked = np.where(np.isfinite(v), v, bad)
+        order = np.argsort(-ranked if op == "at_least" else ranked, kind="stable")
+        j = int(order[v.size // 2])
+    else:
+        j = names.index(rule)
+    return (float(v[j]), j) if math.isfinite(v[j]) else (math.nan, -1)
+
+
+def ratio(num: list[float], den: list[float]) -> list[float]:
+    """Joint by joint num / den, the figure of a relative claim; x / 0 is inf for x > 0
+    (infinitely worse than a perfect reference) and NaN for 0 / 0 (no figure)."""
+    a, b = np.asarray(num, dtype=float), np.asarray(den, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(b != 0, a / np.where(b != 0, b, 1.0), np.where(a > 0, np.inf, np.nan))
+    return [float(x) for x in r]
+
+
 def engine_values(stat: Statistic, m: Mapping[str, Any]) -> list[float]:
     """The statistic per joint as the engine's metrics dict of one simulation holds it
     (`RunResult.per_sim[i]`): joints.<joint>.<metric>[_after_settle], or
@@ -68,27 +97,35 @@ def engine_values(stat: Statistic, m: Mapping[str, Any]) -> list[float]:
     return [float(x) for x in w[stat.metric]]
 
 
-def window_mask(stat: Statistic, t: np.ndarray, scn: Mapping[str, Any]) -> np.ndarray:
+def window_mask(
+    stat: Statistic, t: np.ndarray, scn: Mapping[str, Any], t_event: float | None = None
+) -> np.ndarray:
     """The sampling instants t_k (s) the statistic is judged over, as the engine selects
-    them (`engine.results.Metrics.metrics` and `_event_windows`)."""
+    them (`engine.results.Metrics.metrics` and `_event_windows`); a window (t0, t1):
+    t0 < t_k <= t1. t_event: the event's time where this simulation draws it."""
     from rimp_arm.config.scenario import MIN_SAMPLES
 
+    if isinstance(stat.window, tuple):
+        return (t > stat.window[0]) & (t <= stat.window[1])
     if stat.window == "run":
         return np.ones(len(t), dtype=bool)
     if stat.window == "after_settle":
         after = t > scn["metrics"]["settle"]
         return after if after.sum() >= MIN_SAMPLES else np.zeros_like(after)
     t_e, window = scn["events"][stat.event]["t"], scn["metrics"]["window"]
+    t_e = t_e if t_event is None else t_event
     if stat.window == "before_event":
         return (t > t_e - window) & (t <= t_e)
     return (t > t_e) & (t <= t_e + window)
 
 
-def series(stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any) -> np.ndarray | None:
+def series(
+    stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any, t_event=None
+) -> np.ndarray | None:
     """The per-instant series the statistic is made of, (n, joints), over its window:
     r - psi in LSB (`RunResult.err_lsb`), or y - psi in LSB for rms_model_error_lsb; None
     for a figure of the 1 kHz steps, which a run does not keep per step."""
-    mask = window_mask(stat, res.t, scn)
+    mask = window_mask(stat, res.t, scn, t_event)
     if stat.metric in ("within_1lsb", "max_abs_error_lsb", "rms_error_lsb", "rms_error_rad"):
         return res.err_lsb[i][mask]
     if stat.metric == "rms_model_error_lsb" and "y" in res.internals:
@@ -101,7 +138,7 @@ def per_joint(stat: Statistic, x: np.ndarray, lsb_rad: float = 1.0) -> list[floa
     expressions (so the point estimate is the engine's figure to the last bit)."""
     if x.shape[0] == 0:
         return [math.nan] * x.shape[1]
-    if stat.window.endswith("_event"):  # `engine.results._window_stats`
+    if str(stat.window).endswith("_event"):  # `engine.results._window_stats`
         e = x[None]
         a = np.abs(e)
         if stat.metric == "within_1lsb":
@@ -183,46 +220,207 @@ def conditions(claim: Claim, quick: bool) -> int:
     return min(claim.family.conditions, QUICK_CONDITIONS) if quick else claim.family.conditions
 
 
-def nominal_interval(claim: Claim, res: Any, m: Mapping[str, Any], scn: Any) -> dict[str, Any]:
-    """The statistic at the nominal condition (the engine's figure, worst joint), its 95%
-    interval and where that lies against the threshold: `stats.share_interval` for a share
-    of instants, `stats.bootstrap_interval` for an RMS; a maximum or a figure of the 1 kHz
+@dataclass
+class Sample:
+    """One simulation's figure of a statistic: the value per joint ([x] for a figure of
+    the run), the joints' names, and why it does not count ("" if it ran)."""
+
+    values: list[float]
+    joints: list[str]
+    problem: str = ""
+
+
+@dataclass
+class Side:
+    """A law's runs for a claim, as the judge keeps them: the nominal condition's sample
+    and per-instant series (the interval's input; None for a figure of the 1 kHz steps),
+    and each held-out condition's sample, drawn values and scenario."""
+
+    nominal: Sample
+    series: np.ndarray | None
+    lsb_rad: float
+    family: list[Sample]
+    values: list[dict[str, Any]]
+    scenarios: list[str]
+
+
+def sample(stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any, drawn=None) -> Sample:
+    """The statistic of simulation i of a run: the engine's figure where the engine
+    computes it, else the judge's from the series (`per_joint`, the engine's expressions)."""
+    from rimp_arm.studies.claims.declare import RUN_METRICS
+
+    joints = list(m["joints"])
+    if stat.metric in RUN_METRICS:
+        return Sample([float(m[stat.metric])], ["(run)"], failed(m))
+    if not stat.from_series:
+        return Sample(engine_values(stat, m), joints, failed(m))
+    x = series(stat, res, i, m, scn, _event_time(stat, drawn))
+    vals = [math.nan] * len(joints) if x is None else per_joint(stat, x, float(m["lsb_rad"]))
+    return Sample(vals, joints, failed(m))
+
+
+def _event_time(stat: Statistic, drawn: Mapping[str, Any] | None) -> float | None:
+    """The event's time where the condition draws it (its window follows it)."""
+    if drawn and str(stat.window).endswith("_event"):
+        return drawn.get(f"events.{stat.event}.t")
+    return None
+
+
+#: sides kept for the claims judged next in this process (a reference shared by several
+#: claims, e.g. the fixed law (6) every adaptive law of (c) is compared with, runs once)
+_KEPT: dict[str, dict[Statistic, Side]] = {}
+_KEEP = 8
+
+
+def run_side(
+    claim: Claim,
+    law: str,
+    extra: Mapping[str, Any],
+    stats_: Sequence[Statistic],
+    n: int,
+    echo: Echo,
+    label: str,
+) -> dict[Statistic, Side]:
+    """Run `law` for the claim (`Claim.runs_of(law, extra)`): the nominal condition, then
+    the first n held-out conditions, each path of the family in batches of at most CHUNK
+    (one per model where sizing keys are drawn, `engine.runner.run_scenario`); the
+    statistics' samples of every run."""
+    from rimp_arm.engine.loading import load_batch, load_for_run
+    from rimp_arm.engine.runner import run_scenario
+    from rimp_arm.studies.claims.declare import split
+
+    over = claim.runs_of(law, extra)
+    key = json.dumps(
+        [claim.scenario, repr(claim.family), law, over, n], sort_keys=True, default=repr
+    )
+    kept = _KEPT.get(key, {})
+    if all(st in kept for st in stats_):
+        echo(f"  {label}runs: as for an earlier claim (the same law, keys and conditions)")
+        return kept
+    t0 = time.perf_counter()
+    scn = load_for_run(claim.scenario, {**over, "scenario.nsim": 1}, law)
+    res = run_scenario(scn)
+    m = res.per_sim[0]
+    nominal = {st: sample(st, res, 0, m, scn) for st in stats_}
+    nominal_series = {
+        st: None if st.metric == "tool_path_rms_mm" else series(st, res, 0, m, scn) for st in stats_
+    }
+    echo(f"  {label}nominal: run ({time.perf_counter() - t0:.1f} s)")
+    t0 = time.perf_counter()
+    fam: dict[int, dict[Statistic, Sample]] = {}
+    values: dict[int, dict[str, Any]] = {}
+    where: dict[int, str] = {}
+    for name, (idx, draws) in split(claim.family, claim.scenario, n, over).items():
+        for i in idx:
+            where[i] = name
+            values[i] = {k: v[idx.index(i)] for k, v in draws.items()}
+        if not idx:
+            continue
+        if not draws:  # nothing drawn: every condition of this path alike (deterministic)
+            if name == claim.scenario:
+                one = nominal
+            else:
+                sc = load_for_run(name, {**over, "scenario.nsim": 1}, law)
+                r = run_scenario(sc)
+                one = {st: sample(st, r, 0, r.per_sim[0], sc) for st in stats_}
+            fam.update({i: one for i in idx})
+            continue
+        for a in range(0, len(idx), CHUNK):  # batches of at most CHUNK conditions, in order
+            part = {k: v[a : a + CHUNK] for k, v in draws.items()}
+            sc = load_batch(name, over, law, part)
+            r = run_scenario(sc)
+            for b, mi in enumerate(r.per_sim):
+                i = idx[a + b]
+                fam[i] = {st: sample(st, r, b, mi, sc, values[i]) for st in stats_}
+            if n > CHUNK:
+                echo(f"  {label}family: {len(fam)} of {n} conditions run")
+    echo(f"  {label}family: {n} conditions run ({time.perf_counter() - t0:.1f} s)")
+    sides = {
+        st: Side(
+            nominal[st], nominal_series[st], float(m["lsb_rad"]),
+            [fam[i][st] for i in range(n)], [values[i] for i in range(n)],
+            [where[i] for i in range(n)],
+        )
+        for st in stats_
+    }  # fmt: skip
+    while len(_KEPT) >= _KEEP:
+        _KEPT.pop(next(iter(_KEPT)))
+    _KEPT[key] = {**kept, **sides}
+    return sides
+
+
+def figure(claim: Claim, num: Sample, den: Sample | None) -> tuple[float, str | None, str]:
+    """(the value that decides, its joint, why the condition does not count): the
+    statistic, or its ratio to the reference's, under the `joints` rule."""
+    problem = num.problem or (den.problem if den is not None else "")
+    vals = num.values if den is None else ratio(num.values, den.values)
+    v, j = pick(claim.threshold.op, claim.statistic.joints, vals, num.joints)
+    joint = num.joints[j] if j >= 0 and num.joints != ["(run)"] else None
+    return v, joint, problem
+
+
+def nominal_interval(claim: Claim, num: Side, den: Side | None, seed: int) -> dict[str, Any]:
+    """The statistic at the nominal condition (worst joint, or as `joints` says; a ratio
+    for a relative claim), its 95% interval and where that lies against the threshold:
+    `stats.share_interval` for a share of instants, `stats.bootstrap_interval` for an RMS
+    (of a ratio: both runs' instants resampled together where they are the same instants,
+    `stats.ratio_interval` where they are two windows); a maximum or a figure of the 1 kHz
     steps has none (`stats.side_without_interval`)."""
     stat, thr = claim.statistic, claim.threshold
-    value, j = worst(thr.op, engine_values(stat, m))
-    joints = list(m["joints"])
+    value, joint, problem = figure(claim, num.nominal, den.nominal if den else None)
     out: dict[str, Any] = {
-        "value": value,
-        "joint": joints[j] if j >= 0 else None,
-        "lo": math.nan,
-        "hi": math.nan,
-        "method": "",
-        "block": None,
-        "n": 0,
-        "problem": failed(m),
-    }
-    if out["problem"]:
-        out["method"] = f"none: the run {out['problem']}"
+        "value": value, "joint": joint, "lo": math.nan, "hi": math.nan, "method": "",
+        "block": None, "n": 0, "problem": problem,
+    }  # fmt: skip
+    if problem:
+        out["method"] = f"none: the run {problem}"
         out["side"] = "fail"
         return out
-    x = series(stat, res, 0, m, scn)
-    if x is None or stat.metric == "max_abs_error_lsb":
+    x, y = num.series, den.series if den is not None else None
+    if x is None or (den is not None and y is None) or stat.metric == "max_abs_error_lsb":
         why = "a maximum (no bootstrap)" if x is not None else "a figure of the 1 kHz steps"
         out["method"] = f"none: {why}; decided only {stats.FAR:.0%} of the threshold from it"
         out["n"] = 0 if x is None else len(x)
         out["side"] = stats.side_without_interval(thr.op, value, thr.value)
         return out
     # the bootstrap's own stream of the claim's seed (the draws have the first)
-    rng = np.random.default_rng(np.random.SeedSequence(claim.seed).spawn(2)[1])
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
+    names = num.nominal.joints
+
+    def decide(vals: list[float]) -> float:
+        return pick(thr.op, stat.joints, vals, names)[0]
+
     if stat.metric == "within_1lsb":  # a share of instants: resample the indicator
-        iv = stats.share_interval(np.abs(x) <= 1.0, thr.op, seed=rng)
-    else:  # an RMS: resample the errors, blocks as long as the dependence of e^2
-        lsb = float(m["lsb_rad"])
-
-        def statistic(d: np.ndarray) -> float:
-            return worst(thr.op, per_joint(stat, d, lsb))[0]
-
-        iv = stats.bootstrap_interval(x, statistic, seed=rng, block_series=x**2)
+        iv = stats.share_interval(
+            np.abs(x) <= 1.0, thr.op, seed=rng,
+            pick=lambda shares: pick(thr.op, stat.joints, list(shares), names)[1],
+        )  # fmt: skip
+    elif den is None:  # an RMS: resample the errors, blocks as long as the dependence of e^2
+        iv = stats.bootstrap_interval(
+            x, lambda d: decide(per_joint(stat, d, num.lsb_rad)), seed=rng, block_series=x**2
+        )
+    elif claim.relative_to.window is None and len(x) == len(y):  # type: ignore[union-attr]
+        k = x.shape[1]  # the same instants of two runs: resampled together (paired)
+        both = np.hstack([x, y])
+        iv = stats.bootstrap_interval(
+            both,
+            lambda d: decide(
+                ratio(
+                    per_joint(stat, d[:, :k], num.lsb_rad), per_joint(stat, d[:, k:], den.lsb_rad)
+                )
+            ),
+            seed=rng,
+            block_series=both**2,
+        )
+        iv = stats.Interval(iv.value, iv.lo, iv.hi, "paired " + iv.method, iv.block, iv.n)
+    else:  # two windows (or two sampling grids): each resampled on its own
+        iv = stats.ratio_interval(
+            x, y,
+            lambda d: per_joint(stat, d, num.lsb_rad),
+            lambda d: per_joint(claim.relative_to.statistic(stat), d, den.lsb_rad),  # type: ignore[union-attr]
+            lambda a, b: decide(ratio(a, b)),
+            seed=rng,
+        )  # fmt: skip
     out.update(lo=iv.lo, hi=iv.hi, method=iv.method, block=iv.block, n=iv.n)
     if iv.value != value and not (math.isnan(iv.value) and math.isnan(value)):
         out["problem"] = f"internal: the series gives {iv.value!r}, the engine {value!r}"
@@ -230,78 +428,44 @@ def nominal_interval(claim: Claim, res: Any, m: Mapping[str, Any], scn: Any) -> 
     return out
 
 
-def _timestep(claim: Claim, overrides: Mapping[str, Any]) -> float:
-    from rimp_arm.config.scenario import scenario_timestep
-
-    return scenario_timestep(claim.scenario, overrides)
-
-
-def judge_under(
-    claim: Claim, law: str, overrides: Mapping[str, Any], n: int, echo: Echo, label: str
-) -> Judgement:
-    """Judge the claim with `law` and `overrides`: the nominal condition, then the first n
-    held-out conditions in batches of at most CHUNK (one per model where sizing keys are
-    drawn, `engine.runner.run_scenario`)."""
-    from rimp_arm.engine.loading import load_batch, load_for_run
-    from rimp_arm.engine.runner import run_scenario
-
-    t0 = time.perf_counter()
-    scn = load_for_run(claim.scenario, {**overrides, "scenario.nsim": 1}, law)
-    res = run_scenario(scn)
-    m = res.per_sim[0]
-    nominal = nominal_interval(claim, res, m, scn)
+def judgement(claim: Claim, num: Side, den: Side | None, label: str, echo: Echo) -> Judgement:
+    """The claim judged on the runs of `num` (against those of `den` for a relative
+    claim): the nominal interval, the family's conditions, share and interval."""
+    nominal = nominal_interval(claim, num, den, claim.seed)
     echo(
-        f"  {label}nominal: {_fmt(nominal['value'])} [{_fmt(nominal['lo'])}, "
-        f"{_fmt(nominal['hi'])}] ({time.perf_counter() - t0:.1f} s)"
+        f"  {label}nominal: {_fmt(nominal['value'])} [{_fmt(nominal['lo'])}, {_fmt(nominal['hi'])}]"
     )
-    draws = claim.family.draw(n, _timestep(claim, overrides))
-    t0 = time.perf_counter()
-    if draws:
-        per_sim = []
-        for a in range(0, n, CHUNK):  # batches of at most CHUNK conditions, in order
-            part = {k: v[a : a + CHUNK] for k, v in draws.items()}
-            per_sim += run_scenario(load_batch(claim.scenario, overrides, law, part)).per_sim
-            if n > CHUNK:
-                echo(f"  {label}family: {len(per_sim)} of {n} conditions run")
-    else:  # nothing drawn: every condition is the nominal one (runs are deterministic)
-        per_sim = [m] * n
     thr = claim.threshold
     rows = []
-    for i, mi in enumerate(per_sim):
-        v, j = worst(thr.op, engine_values(claim.statistic, mi))
-        problem = failed(mi) or ("" if math.isfinite(v) else "no samples in the window")
-        holds = not problem and stats.passes(thr.op, v, thr.value)
+    for i, a in enumerate(num.family):
+        v, joint, problem = figure(claim, a, den.family[i] if den is not None else None)
+        problem = problem or ("" if math.isfinite(v) else "no figure (no samples in the window)")
         rows.append(
             {
-                "values": {k: vals[i] for k, vals in draws.items()},
+                "values": num.values[i],
                 "value": v,
-                "joint": list(mi["joints"])[j] if j >= 0 else None,
-                "holds": holds,
+                "joint": joint,
+                "holds": not problem and stats.passes(thr.op, v, thr.value),
                 "problem": problem,
             }
+            | ({"scenario": num.scenarios[i]} if claim.family.scenarios else {})
         )
     # conditions drawn alike are one condition (runs are deterministic): the share is over
     # the distinct ones, so no family (or a narrow integer one) cannot pass for a wide one
     distinct: dict[str, bool] = {}
     for r in rows:
-        distinct.setdefault(repr(sorted(r["values"].items())), r["holds"])
+        distinct.setdefault(repr([r.get("scenario"), sorted(r["values"].items())]), r["holds"])
     k, n_distinct = sum(distinct.values()), len(distinct)
     lo, hi = stats.clopper_pearson(k, n_distinct)
+    n = len(rows)
     fam = {
-        "k": k,
-        "n": n_distinct,
-        "drawn": n,
-        "share": k / n,
-        "lo": lo,
-        "hi": hi,
-        "side": stats.family_side(lo, hi, claim.family_share),
-        "conditions": rows,
-    }
+        "k": k, "n": n_distinct, "drawn": n, "share": k / n, "lo": lo, "hi": hi,
+        "side": stats.family_side(lo, hi, claim.family_share), "conditions": rows,
+    }  # fmt: skip
     echo(
         f"  {label}family: {k} of {n_distinct} distinct conditions pass"
         + (f" ({n} drawn)" if n_distinct != n else "")
-        + f", share [{lo:.3f}, {hi:.3f}] "
-        f"({time.perf_counter() - t0:.1f} s)"
+        + f", share [{lo:.3f}, {hi:.3f}]"
     )
     return Judgement(stats.decide(nominal["side"], fam["side"]), nominal, fam)
 
@@ -311,14 +475,27 @@ def judge_claim(claim: Claim, quick: bool = False, echo: Echo | None = None) -> 
     echo = echo or (lambda s: None)
     t0 = time.perf_counter()
     n = conditions(claim, quick)
-    main = judge_under(claim, claim.law, claim.overrides, n, echo, "")
+    stat, ref = claim.statistic, claim.relative_to
+    own = [stat] + ([ref.statistic(stat)] if ref is not None and ref.same_run() else [])
+    mine = run_side(claim, claim.law, {}, own, n, echo, "")
+    den = None
+    if ref is not None:
+        rstat = ref.statistic(stat)
+        den = (
+            mine[rstat]
+            if ref.same_run()
+            else run_side(
+                claim, ref.law or claim.law, ref.overrides, [rstat], n, echo, "reference "
+            )[rstat]
+        )
+    main = judgement(claim, mine[stat], den, "", echo)
     control = None
-    if claim.control is not None:
-        from rimp_arm.studies.claims.declare import control_overrides
-
-        c = claim.control
-        over = control_overrides(claim.overrides, c.overrides, c.law or claim.law)
-        control = judge_under(claim, c.law or claim.law, over, n, echo, "control ")
+    c = claim.control
+    if c is not None and c.swap:  # the reversed comparison, on the same runs
+        control = judgement(claim, den, mine[stat], "control (swapped) ", echo)  # type: ignore[arg-type]
+    elif c is not None:
+        side = run_side(claim, c.law or claim.law, c.overrides, [stat], n, echo, "control ")
+        control = judgement(claim, side[stat], den, "control ", echo)
     verdict, reason = stats.with_control(main.verdict, control.verdict if control else None)  # type: ignore[arg-type]
     notes = list(claim.notes)
     need = stats.conditions_needed(claim.family_share)

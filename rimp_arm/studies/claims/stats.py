@@ -146,12 +146,18 @@ def bootstrap_interval(
 
 
 def share_interval(
-    indicator: np.ndarray, op: str, *, seed: int | np.random.Generator = 0, reps: int = REPS
+    indicator: np.ndarray,
+    op: str,
+    *,
+    seed: int | np.random.Generator = 0,
+    reps: int = REPS,
+    pick: Callable[[np.ndarray], int] | None = None,
 ) -> Interval:
     """The worst joint's share of instants (indicator (n, joints) of 0/1, e.g. |e| <= 1
-    LSB; worst: the smallest share for op at_least, the largest for at_most) with its 95%
-    interval: `bootstrap_interval` of the indicator, its block length estimated on the
-    indicator itself.
+    LSB; worst: the smallest share for op at_least, the largest for at_most; `pick`: the
+    index of the deciding joint given the shares, another rule) with its 95% interval:
+    `bootstrap_interval` of the indicator, its block length estimated on the indicator
+    itself.
 
     A joint whose indicator never changes in the window (every instant within 1 LSB, or
     none) gives a resample nothing to vary: where that joint decides, the interval is
@@ -161,16 +167,21 @@ def share_interval(
     ind = np.asarray(indicator, dtype=float)
     ind = ind.reshape(len(ind), -1)
 
+    def deciding(shares: np.ndarray) -> int:
+        if pick is not None:
+            return pick(shares)
+        return int(np.argmin(shares) if op == "at_least" else np.argmax(shares))
+
     def worst(d: np.ndarray) -> float:
         shares = d.mean(axis=0)
-        return float(shares.min() if op == "at_least" else shares.max())
+        return float(shares[deciding(shares)])
 
     iv = bootstrap_interval(ind, worst, seed=seed, reps=reps)
     n = len(ind)
     if n < MIN_ROWS or not math.isfinite(iv.value):
         return iv
     shares = ind.mean(axis=0)
-    j = int(np.argmin(shares) if op == "at_least" else np.argmax(shares))
+    j = deciding(shares)
     if np.ptp(ind[:, j]) > 0:
         return iv
     b = math.ceil(n ** (1 / 3))
@@ -181,6 +192,53 @@ def share_interval(
         f"effective trials (b = ceil(n^(1/3)) = {b})"
     )
     return Interval(iv.value, min(iv.lo, lo), max(iv.hi, hi), method, iv.block or b, n)
+
+
+def ratio_interval(
+    x: np.ndarray,
+    y: np.ndarray,
+    fx: Callable[[np.ndarray], list[float]],
+    fy: Callable[[np.ndarray], list[float]],
+    combine: Callable[[list[float], list[float]], float],
+    *,
+    seed: int | np.random.Generator = 0,
+    reps: int = REPS,
+) -> Interval:
+    """combine(fx(x), fy(y)) with a 95% percentile interval from `reps` pairs of
+    resamples, each series resampled on its own by a circular block bootstrap (blocks as
+    long as the dependence of its squares): the ratio of a statistic over two windows of a
+    run (or two sampling grids), whose instants are not the same ones. Widened to hold the
+    point estimate, as `bootstrap_interval`."""
+    from arch.bootstrap import CircularBlockBootstrap
+
+    x = np.asarray(x, dtype=float).reshape(len(x), -1)
+    y = np.asarray(y, dtype=float).reshape(len(y), -1)
+    value = float(combine(fx(x), fy(y)))
+    n = min(len(x), len(y))
+    if n < MIN_ROWS or not math.isfinite(value):
+        why = f"none (fewer than {MIN_ROWS} sampling instants in a window)"
+        return Interval(value, math.nan, math.nan, why, None, n)
+    bx, by = block_length(x**2), block_length(y**2)
+    if bx is None and by is None:
+        return Interval(value, value, value, "constant series (the point)", None, n)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+    def resamples(d: np.ndarray, b: int | None):
+        if b is None:
+            return (d for _ in range(reps))
+        bs = CircularBlockBootstrap(b, d, seed=rng)
+        return (pos[0] for pos, _ in bs.bootstrap(reps))
+
+    vals = np.array(
+        [combine(fx(a), fy(c)) for a, c in zip(resamples(x, bx), resamples(y, by), strict=True)]
+    )
+    alpha = 1 - LEVEL
+    lo, hi = (float(v) for v in np.nanquantile(vals, [alpha / 2, 1 - alpha / 2]))
+    method = (
+        f"two circular block bootstraps, blocks {bx} and {by} instants, {reps} resamples, "
+        "percentile"
+    )
+    return Interval(value, min(lo, value), max(hi, value), method, max(bx or 1, by or 1), n)
 
 
 def clopper_pearson(k: int, n: int) -> tuple[float, float]:
