@@ -140,10 +140,12 @@ def test_three_valued_verdict_by_hand():
     lo, hi = stats.clopper_pearson(8, 16)  # half: [0.247, 0.753], below 0.9
     assert hi < 0.9 and stats.family_side(lo, hi, 0.9) == "fail"
     assert stats.conditions_needed(0.9) == 36 and stats.most_conditions_show(36) > 0.9
-    # a control not rejected: UNDECIDED whatever the claim's own verdict
+    # a control not rejected: a HOLDS is UNDECIDED; nothing else is passed by it
     assert stats.with_control("HOLDS", "HOLDS") == ("UNDECIDED", "control not rejected")
     assert stats.with_control("HOLDS", "UNDECIDED") == ("UNDECIDED", "control not rejected")
-    assert stats.with_control("FAILS", "HOLDS") == ("UNDECIDED", "control not rejected")
+    assert stats.with_control("FAILS", "HOLDS") == ("FAILS", "control not rejected")
+    assert stats.with_control("UNDECIDED", "HOLDS") == ("UNDECIDED", "control not rejected")
+    assert stats.with_control("FAILS", "FAILS") == ("FAILS", "")
     assert stats.with_control("HOLDS", "FAILS") == ("HOLDS", "")
     assert stats.with_control("HOLDS", None) == ("HOLDS", "")
     # no interval (a maximum): decided only 25% of the threshold away from it

@@ -256,9 +256,9 @@ def write_report(
         "passes lies at or above the declared share (`family_share`, default 0.9: the "
         'paper\'s "very rarely" read as "in at most 1 condition in 10"). FAILS: the '
         "nominal interval lies on the failing side, or the family's interval below the "
-        "declared share. UNDECIDED: anything else, and a claim whose negative control did "
-        'not come out FAILS ("control not rejected"). A verdict is never rounded into a '
-        "pass.",
+        "declared share. UNDECIDED: anything else, and a claim that would HOLD but whose "
+        'negative control did not come out FAILS ("control not rejected"; a claim that '
+        "FAILS keeps FAILS, the reason said). A verdict is never rounded into a pass.",
         "",
         "The nominal interval resamples the sampling instants of the judged window in "
         "blocks (a circular block bootstrap, block length by Politis-White estimated on "
@@ -376,7 +376,8 @@ def _claim_lines(r: ClaimResult, claim: Claim | None) -> list[str]:
             if d["overrides"]
             else ""
         ),
-        f"- statistic: {stat}, every joint; threshold: {op.replace('_', ' ')} {x:g}",
+        f"- statistic: {stat}, {_joints_word(d)}; threshold: {op.replace('_', ' ')} {x:g}",
+        *_relative_lines(d),
         f"- verdict: **{r.verdict}**"
         + (" (quick)" if r.quick else "")
         + (f" ({r.reason})" if r.reason else "")
@@ -396,6 +397,8 @@ def _claim_lines(r: ClaimResult, claim: Claim | None) -> list[str]:
             ([f"law `{c['law']}`"] if c["law"] else [])
             + [f"`{k} = {v!r}`" for k, v in c["overrides"].items()]
         )
+        if c.get("swap"):
+            what = "the comparison reversed (the reference's run over the claim's)"
         cj = r.control
         did = "it did" if cj.verdict == "FAILS" else "it did not: control not rejected"
         lines += [
@@ -410,6 +413,34 @@ def _claim_lines(r: ClaimResult, claim: Claim | None) -> list[str]:
     if r.notes:
         lines += ["Notes:", "", *(f"- {n}" for n in r.notes), ""]
     return lines
+
+
+def _joints_word(d: dict[str, Any]) -> str:
+    rule = d["statistic"].get("joints", "worst")
+    if d["statistic"]["metric"] == "tool_path_rms_mm":
+        return "one figure of the run"
+    return {"worst": "every joint (the least favourable decides)", "most": "on most joints "
+            "(more than half)"}.get(rule, f"the {rule} joint")  # fmt: skip
+
+
+def _relative_lines(d: dict[str, Any]) -> list[str]:
+    """The reference of a relative claim, and K(0), as the report states them."""
+    out = []
+    ref = d.get("relative_to")
+    if ref:
+        what = [f"law `{ref['law']}`"] if ref["law"] else ["the claim's own run"]
+        what += [f"`{k} = {v!r}`" for k, v in ref["overrides"].items()]
+        if ref.get("window") is not None:
+            what.append(f"window {ref['window']}")
+        out.append(
+            "- relative to: " + ", ".join(what) + " at the same condition: the figure is "
+            "the ratio of the claim's run's to this one's, joint by joint"
+        )
+    if d.get("start_gains") is not None:
+        out.append(f"- K(0) = {d['start_gains']:g} K* for every model-reference law")
+    if d.get("scenarios"):
+        out.append("- the family's paths, in turn: " + ", ".join(f"`{x}`" for x in d["scenarios"]))
+    return out
 
 
 def _nominal_text(j: Judgement) -> str:
@@ -448,12 +479,16 @@ def _family_lines(r: ClaimResult, j: Judgement) -> list[str]:
         "",
     ]
     keys = list(drawn)
+    path = bool(d.get("scenarios"))
     lines += [
-        "| # | " + "".join(f"`{k}` | " for k in keys) + "statistic | joint | passes |",
-        "|---" * (len(keys) + 4) + "|",
-    ]
+        "| # | " + ("scenario | " if path else "") + "".join(f"`{k}` | " for k in keys)
+        + "statistic | joint | passes |",
+        "|---" * (len(keys) + 4 + path) + "|",
+    ]  # fmt: skip
     for i, row in enumerate(fam["conditions"]):
-        vals = " | ".join(_f(row["values"][k], 5) for k in keys)
+        vals = (f"{row.get('scenario')} | " if path else "") + " | ".join(
+            _f(row["values"][k], 5) for k in keys
+        )
         ok = "yes" if row["holds"] else ("no" + (f" ({row['problem']})" if row["problem"] else ""))
         lines.append(
             f"| {i} | {vals}{' | ' if keys else ''}{_f(row['value'])} | {row['joint']} | {ok} |"

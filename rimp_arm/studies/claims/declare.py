@@ -549,7 +549,7 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
     scenario = _scenario(raw, where, path)
     statistic = _statistic(raw, where, law)
     threshold = _threshold(raw, where, statistic)
-    start = _start_gains(raw, where, law)
+    start = _start_gains(raw, where)
     conditions = raw.get("conditions", DEFAULT_CONDITIONS)
     if (
         isinstance(conditions, bool)
@@ -598,6 +598,13 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
     reference = _reference(raw.get("relative_to"), where, runs, law, statistic, notes)
     control = _control(raw.get("control"), where, runs, law, family, notes, reference)
     runs.check(law, {}, "[claim.family]")
+    _check_start(
+        start,
+        [law]
+        + ([reference.law] if reference and reference.law else [])
+        + ([control.law] if control and control.law else []),
+        where,
+    )
     return Claim(
         name=name,
         law=law,
@@ -854,7 +861,7 @@ def start_overrides(law: str, factor: float | None) -> dict[str, Any]:
     return {f"controller.{k}": v for k, v in cls.start_values(factor).items()}
 
 
-def _start_gains(raw: Mapping[str, Any], where: _Where, law: str) -> float | None:
+def _start_gains(raw: Mapping[str, Any], where: _Where) -> float | None:
     if "start_gains" not in raw:
         return None
     v = raw["start_gains"]
@@ -862,14 +869,22 @@ def _start_gains(raw: Mapping[str, Any], where: _Where, law: str) -> float | Non
         raise where.error(
             "start_gains", "a factor in (0, 10]: K(0) = factor x K* of a model-reference law", v
         )
+    return float(v)
+
+
+def _check_start(start: float | None, laws: list[str], where: _Where) -> None:
+    """start_gains needs a model-reference law among the claim's (its own, its
+    reference's, its control's): the others have no K* and keep their gains."""
     from rimp_arm.config.laws import resolve_law
     from rimp_arm.controllers.mrac import ModelReferenceLaw
 
-    if not issubclass(resolve_law(law), ModelReferenceLaw):
+    if start is not None and not any(issubclass(resolve_law(x), ModelReferenceLaw) for x in laws):
         raise where.error(
-            "start_gains", f"left out: {law} is not a model-reference law (it has no K*)", v
+            "start_gains",
+            f"left out: {', '.join(dict.fromkeys(laws))} is not a model-reference law "
+            "(it has no K*)",
+            start,
         )
-    return float(v)
 
 
 def _family_scenarios(value: Any, where: _Where, path: Path) -> tuple[str, ...]:
@@ -1145,6 +1160,10 @@ def _control(raw, where: _Where, runs: _Runs, law, family, notes, reference) -> 
     return Control(ctrl_law, over)
 
 
+#: [controller] keys of every law (not parameters of one): kept for any law
+_EVERY_LAW = ("period",)
+
+
 def control_overrides(
     overrides: Mapping[str, Any], control: Mapping[str, Any], law: str
 ) -> dict[str, Any]:
@@ -1156,7 +1175,7 @@ def control_overrides(
     kept = {
         k: v
         for k, v in overrides.items()
-        if not k.startswith("controller.") or k.split(".", 1)[1] in params
+        if not k.startswith("controller.") or k.split(".", 1)[1] in (*params, *_EVERY_LAW)
     }
     return {**kept, **control}
 

@@ -9,8 +9,12 @@ condition lies on the passing side of the threshold AND the 95% Clopper-Pearson 
 the share of held-out conditions where the statistic passes lies at or above
 `family_share` (default 0.9: "very rarely fails" read as "fails in at most 1 condition in
 10"); FAILS when the nominal interval lies on the failing side OR the family's interval
-lies below `family_share`; UNDECIDED otherwise, and UNDECIDED when a declared negative
-control is not found to FAIL ("control not rejected").
+lies below `family_share`; UNDECIDED otherwise, and UNDECIDED for a claim that would
+HOLD when a declared negative control is not found to FAIL ("control not rejected").
+
+A relative claim ([claim.relative_to]) judges the ratio of its run's statistic to the
+reference run's, joint by joint, at the same condition; its control may be the comparison
+reversed (`swap`), judged on the same runs.
 
 A run that diverged or lost tracking fails its condition whatever its statistic; a
 statistic the engine leaves NaN (no samples in its window) does not pass.
@@ -97,12 +101,10 @@ def engine_values(stat: Statistic, m: Mapping[str, Any]) -> list[float]:
     return [float(x) for x in w[stat.metric]]
 
 
-def window_mask(
-    stat: Statistic, t: np.ndarray, scn: Mapping[str, Any], t_event: float | None = None
-) -> np.ndarray:
+def window_mask(stat: Statistic, t: np.ndarray, scn: Mapping[str, Any]) -> np.ndarray:
     """The sampling instants t_k (s) the statistic is judged over, as the engine selects
     them (`engine.results.Metrics.metrics` and `_event_windows`); a window (t0, t1):
-    t0 < t_k <= t1. t_event: the event's time where this simulation draws it."""
+    t0 < t_k <= t1."""
     from rimp_arm.config.scenario import MIN_SAMPLES
 
     if isinstance(stat.window, tuple):
@@ -113,19 +115,16 @@ def window_mask(
         after = t > scn["metrics"]["settle"]
         return after if after.sum() >= MIN_SAMPLES else np.zeros_like(after)
     t_e, window = scn["events"][stat.event]["t"], scn["metrics"]["window"]
-    t_e = t_e if t_event is None else t_event
     if stat.window == "before_event":
         return (t > t_e - window) & (t <= t_e)
     return (t > t_e) & (t <= t_e + window)
 
 
-def series(
-    stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any, t_event=None
-) -> np.ndarray | None:
+def series(stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any) -> np.ndarray | None:
     """The per-instant series the statistic is made of, (n, joints), over its window:
     r - psi in LSB (`RunResult.err_lsb`), or y - psi in LSB for rms_model_error_lsb; None
     for a figure of the 1 kHz steps, which a run does not keep per step."""
-    mask = window_mask(stat, res.t, scn, t_event)
+    mask = window_mask(stat, res.t, scn)
     if stat.metric in ("within_1lsb", "max_abs_error_lsb", "rms_error_lsb", "rms_error_rad"):
         return res.err_lsb[i][mask]
     if stat.metric == "rms_model_error_lsb" and "y" in res.internals:
@@ -244,9 +243,10 @@ class Side:
     scenarios: list[str]
 
 
-def sample(stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any, drawn=None) -> Sample:
-    """The statistic of simulation i of a run: the engine's figure where the engine
-    computes it, else the judge's from the series (`per_joint`, the engine's expressions)."""
+def sample(stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any) -> Sample:
+    """The statistic of simulation i of a run (scn: that simulation's scenario, whose
+    event times it may draw): the engine's figure where the engine computes it, else the
+    judge's from the series (`per_joint`, the engine's expressions)."""
     from rimp_arm.studies.claims.declare import RUN_METRICS
 
     joints = list(m["joints"])
@@ -254,16 +254,9 @@ def sample(stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any, dr
         return Sample([float(m[stat.metric])], ["(run)"], failed(m))
     if not stat.from_series:
         return Sample(engine_values(stat, m), joints, failed(m))
-    x = series(stat, res, i, m, scn, _event_time(stat, drawn))
+    x = series(stat, res, i, m, scn)
     vals = [math.nan] * len(joints) if x is None else per_joint(stat, x, float(m["lsb_rad"]))
     return Sample(vals, joints, failed(m))
-
-
-def _event_time(stat: Statistic, drawn: Mapping[str, Any] | None) -> float | None:
-    """The event's time where the condition draws it (its window follows it)."""
-    if drawn and str(stat.window).endswith("_event"):
-        return drawn.get(f"events.{stat.event}.t")
-    return None
 
 
 #: sides kept for the claims judged next in this process (a reference shared by several
@@ -331,7 +324,7 @@ def run_side(
             r = run_scenario(sc)
             for b, mi in enumerate(r.per_sim):
                 i = idx[a + b]
-                fam[i] = {st: sample(st, r, b, mi, sc, values[i]) for st in stats_}
+                fam[i] = {st: sample(st, r, b, mi, sc[b]) for st in stats_}
             if n > CHUNK:
                 echo(f"  {label}family: {len(fam)} of {n} conditions run")
     echo(f"  {label}family: {n} conditions run ({time.perf_counter() - t0:.1f} s)")

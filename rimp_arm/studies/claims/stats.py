@@ -273,12 +273,14 @@ def decide(nominal: Side, family: Side) -> Verdict:
 
 
 def with_control(verdict: Verdict, control: Verdict | None) -> tuple[Verdict, str]:
-    """The verdict after the negative control (None: none declared): a control that does
-    not come out FAILS makes the claim UNDECIDED ("control not rejected": the judge could
-    not tell this claim from one that should fail)."""
+    """The verdict after the negative control (None: none declared). A control that does
+    not come out FAILS makes a HOLDS claim UNDECIDED ("control not rejected": the judge
+    could not tell this claim from one that should fail); a claim that FAILS or is
+    UNDECIDED keeps its verdict (the judge has not passed it), the reason said. So a
+    comparison whose reversal is its control (`swap`) can FAIL because the reverse holds."""
     if control is None or control == "FAILS":
         return verdict, ""
-    return "UNDECIDED", "control not rejected"
+    return ("UNDECIDED" if verdict == "HOLDS" else verdict), "control not rejected"
 
 
 def most_conditions_show(n: int) -> float:
