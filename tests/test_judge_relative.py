@@ -18,6 +18,8 @@ from rimp_arm.studies.claims.command import judge_file
 from rimp_arm.studies.claims.declare import parse_claims
 from rimp_arm.studies.claims.judge import judge_claim, pick, ratio
 
+#: a model-reference law judged on its model-following error
+MRAC = 'law = "mrac_spr"\nstatistic = "rms_model_error_lsb"\n'
 #: a short waist swing on the friction-free arm (2.5 s: the laws' runs take about 0.5 s)
 SHORT = '{ "scenario.duration" = 2.5, "scenario.model" = "electric_frictionless" }'
 
@@ -156,20 +158,20 @@ def test_same_run_other_window_and_paths_cycle(tmp_path):
             "start_gains: must be left out: pd_gravity is not a model-reference law",
         ),
         (
-            'law = "mrac_spr"\nstatistic = "rms_model_error_lsb"\n[claim.relative_to]\n"plant.payload_mass" = 2.0\n'
+            MRAC + '[claim.relative_to]\n"plant.payload_mass" = 2.0\n'
             '[claim.family]\n"plant.payload_mass" = [0.0, 4.0]\n',
             "[claim.relative_to].plant.payload_mass: drawn by the family",
         ),
         (
-            'law = "mrac_spr"\nstatistic = "rms_model_error_lsb"\n[claim.relative_to]\nlaw = "computed_torque"\n',
+            MRAC + '[claim.relative_to]\nlaw = "computed_torque"\n',
             "[claim.relative_to].law: must be a metric the law has",
         ),
         (
-            'law = "mrac_spr"\nstatistic = "rms_model_error_lsb"\n[claim.family]\nscenario = ["nowhere"]\n',
+            MRAC + '[claim.family]\nscenario = ["nowhere"]\n',
             "scenario: nowhere: no bundled scenario",
         ),
         (
-            'law = "mrac_spr"\nstatistic = "rms_model_error_lsb"\n[claim.relative_to]\nwindow = [1.0, 9.0]\n',
+            MRAC + "[claim.relative_to]\nwindow = [1.0, 9.0]\n",
             "window: must be [t0, t1] within the run of electric_waist_swing",
         ),
     ],
