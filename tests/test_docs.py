@@ -278,6 +278,13 @@ def _check_reproduce(folder: Path, p: subprocess.CompletedProcess) -> None:
             "section3_gains_pickup.png"} <= {png.name for png in pngs}  # fmt: skip
     assert "### (b): the gain grid" in report and "lag floor" in report
     assert "| pick-up 4 kg | (21) SPR | " in report.split("### Adaptation")[1]
+    # section 3's declared claims (quick: the 11 claims, no variants), the comparisons'
+    # ratios judged with their intervals
+    assert "### The claims declared" in report.split("## Section 3")[1]
+    assert len(blob["declared3"]) == 11 and (out / "declared3" / "report.md").is_file()
+    d3 = {r["name"].split(")")[0] + ")": r for r in blob["declared3"]}
+    assert {"(a1)", "(a2)", "(b)", "(c)", "(c')", "(d1)", "(d2)"} <= set(d3)
+    assert all(r["verdict"] in ("HOLDS", "FAILS", "UNDECIDED") for r in blob["declared3"])
 
 
 def _check_env_example(folder: Path, p: subprocess.CompletedProcess) -> None:

@@ -577,7 +577,7 @@ def _section4(st: _Study) -> None:
         st.blob["tuned"] = tuned
         st.summary += ["Verdicts with the gains tuned under one budget (`--tuned`):", ""]
         st.summary += [*verdict_table(tuned, default), ""]
-    declared = _declared4(st)
+    declared = _declared(st, "4")
     plots = _plots(st.out, s4.runs, _events_of(s4))
     st.lines += section4_lines(s4, st.opts.quick, plots, [*declared, *tuned_part])
 
@@ -592,29 +592,33 @@ def _without_wall(x: Any) -> Any:
     return x
 
 
-#: section 4's claims as declarations (`rimp-arm judge section4`), judged inside reproduce
-DECLARED4 = "section4"
+#: each section's claims as declarations (`rimp-arm judge NAME`), judged inside reproduce,
+#: and the folder that keeps them
+DECLARED = {"4": ("section4", "declared"), "3": ("section3", "declared3")}
 
 
-def _declared4(st: _Study) -> list[str]:
-    """Section 4's declared claims judged over their held-out family with intervals (and,
-    without --quick, their sensitivity rows), kept in out/declared/ (its own --resume); the
+def _declared(st: _Study, section: str) -> list[str]:
+    """A section's declared claims judged over their held-out family with intervals (and,
+    without --quick, their sensitivity rows), kept in out/<folder>/ (its own --resume); the
     report's lines. --quick: 4 conditions per claim, no sensitivity rows."""
     from rimp_arm.studies.claims.command import judge_file, sensitivity_lines, verdict_table
     from rimp_arm.studies.claims.declare import resolve_claims
 
+    name, folder = DECLARED[section]
     quick = st.opts.quick
-    st.echo(f"  section 4's declared claims (`rimp-arm judge {DECLARED4}`)")
+    st.echo(f"  section {section}'s declared claims (`rimp-arm judge {name}`)")
     results = judge_file(
-        resolve_claims(DECLARED4),
-        st.out / "declared",
+        resolve_claims(name),
+        st.out / folder,
         quick=quick,
         resume=True,  # kept claims are keyed by their declaration, --quick and the versions
         echo=None,
         workers=st.workers or 0,
         variants=not quick,
     )
-    st.blob["declared"] = [_without_wall(r.to_json()) for r in results]
+    st.blob["declared" if section == "4" else f"declared{section}"] = [
+        _without_wall(r.to_json()) for r in results
+    ]
     for r in results:
         if not r.declaration.get("variant_of"):
             fam = r.judgement.family
@@ -623,14 +627,15 @@ def _declared4(st: _Study) -> list[str]:
                 "conditions pass"
             )
     return [
-        "## The claims declared: held-out families, intervals, sensitivity",
+        f"{'##' if section == '4' else '###'} The claims declared: held-out families, "
+        "intervals, sensitivity",
         "",
-        f"The claims of `scenarios/claims/{DECLARED4}.toml` (the paper's words and their "
+        f"The claims of `scenarios/claims/{name}.toml` (the paper's words and their "
         "reading, the laws as printed, a family of conditions drawn with a recorded seed, a "
         "negative control each), judged as `rimp-arm judge` judges them"
         + (" (--quick: 4 conditions per claim, no sensitivity rows)" if quick else "")
         + ". The verdicts above are one run each; these are the ones to trust. Each claim's "
-        "conditions: `declared/report.md`.",
+        f"conditions: `{folder}/report.md`.",
         "",
         *verdict_table(results),
         "",
@@ -645,9 +650,10 @@ def _section3(st: _Study) -> None:
     tuned_out = st.out if o.tuned else None
     s3 = section3(o.quick, st.echo, st.workers, o.mismatch, tuned_out, st.store, st.progress)
     s3_lines = s3["lines"] + [f"![{p}]({p})" for p in plots3(st.out, s3)] + [""]
-    st.lines += s3_lines if st.lines else [TITLES["3"], "", *s3_lines]
     st.blob["section3"] = {"claims": s3["claims"], "results": s3["results"]}
     st.summary += s3_lines[: s3_lines.index("### Results")] if "### Results" in s3_lines else []
+    s3_lines += [*_declared(st, "3"), ""]
+    st.lines += s3_lines if st.lines else [TITLES["3"], "", *s3_lines]
 
 
 def _section_map(st: _Study) -> None:
