@@ -41,8 +41,6 @@ TIMEOUT_S = 900
 QUICK: list[tuple[str, str]] = [
     # the full reproduction is 6-8 min on 2 cores; --quick runs every section on short runs
     (r"^rimp-arm reproduce(?!.*--quick)(.*)$", r"rimp-arm reproduce --quick\1"),
-    # the declared section-4 claims (2 min): 4 held-out conditions per claim
-    (r"^rimp-arm judge section4(?!.*--quick)(.*)$", r"rimp-arm judge section4 --quick\1"),
     # the 10^4-run Monte Carlo (4 min on 2 workers): the same command with 40 draws
     (r"--samples 10000", "--samples 40"),
     # benchmarks that take minutes (their figures are in docs/measurements.md): the script
@@ -66,7 +64,7 @@ EXPECT: list[tuple[str, int, str]] = [
 ]
 
 # commands that take minutes even in their quick form: their page is marked slow
-SLOW = [r"^rimp-arm reproduce", r"^dask ", r"benchmarks/fuzz_cli", r"^rimp-arm judge section4"]
+SLOW = [r"^rimp-arm reproduce", r"^dask ", r"benchmarks/fuzz_cli"]
 
 
 @dataclass
