@@ -76,6 +76,14 @@ TARGETS = (
         ("sensitivity_lines",),
         "tests/test_judge_sensitivity.py",
     ),
+    # the comparisons between runs (section 3's declarations) and the nominal key (the map's)
+    (
+        "rimp_arm.studies.claims.judge",
+        ("pick", "ratio", "figure"),
+        "tests/test_judge_relative.py",
+    ),
+    ("rimp_arm.studies.claims.stats", ("ratio_interval",), "tests/test_judge_relative.py"),
+    ("rimp_arm.studies.claims.declare", ("_nominal",), "tests/test_judge_map.py"),
 )  # fmt: skip
 #: mutants that cannot change behaviour: (module, function, description) -> reason
 EQUIVALENT: dict[tuple[str, str, str], str] = {}

@@ -283,6 +283,9 @@ def _check_reproduce(folder: Path, p: subprocess.CompletedProcess) -> None:
     d3 = {r["name"].split(")")[0] + ")": r for r in blob["declared3"]}
     assert {"(a1)", "(a2)", "(b)", "(c)", "(c')", "(d1)", "(d2)"} <= set(d3)
     assert all(r["verdict"] in ("HOLDS", "FAILS", "UNDECIDED") for r in blob["declared3"])
+    # the map's hypothesis declared: above and below the Nyquist frequency
+    assert len(blob["declared_map"]) == 2 and (out / "declared_map" / "report.md").is_file()
+    assert "The claims declared" in report.split("## Where the sampled laws hold")[1]
 
 
 def _check_env_example(folder: Path, p: subprocess.CompletedProcess) -> None:

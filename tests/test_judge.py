@@ -299,7 +299,7 @@ BAD = [
     (
         "joints",
         _body(joints='"wrist"'),
-        "joints: must be \"worst\" (the joint least favourable to the claim), \"most\"",
+        'joints: must be "worst" (the joint least favourable to the claim), "most"',
     ),
     (
         "relative share",

@@ -594,7 +594,11 @@ def _without_wall(x: Any) -> Any:
 
 #: each section's claims as declarations (`rimp-arm judge NAME`), judged inside reproduce,
 #: and the folder that keeps them
-DECLARED = {"4": ("section4", "declared"), "3": ("section3", "declared3")}
+DECLARED = {
+    "4": ("section4", "declared"),
+    "3": ("section3", "declared3"),
+    "map": ("map", "declared_map"),
+}
 
 
 def _declared(st: _Study, section: str) -> list[str]:
@@ -606,7 +610,8 @@ def _declared(st: _Study, section: str) -> list[str]:
 
     name, folder = DECLARED[section]
     quick = st.opts.quick
-    st.echo(f"  section {section}'s declared claims (`rimp-arm judge {name}`)")
+    what = "the map's" if section == "map" else f"section {section}'s"
+    st.echo(f"  {what} declared claims (`rimp-arm judge {name}`)")
     results = judge_file(
         resolve_claims(name),
         st.out / folder,
@@ -616,9 +621,7 @@ def _declared(st: _Study, section: str) -> list[str]:
         workers=st.workers or 0,
         variants=not quick,
     )
-    st.blob["declared" if section == "4" else f"declared{section}"] = [
-        _without_wall(r.to_json()) for r in results
-    ]
+    st.blob[folder] = [_without_wall(r.to_json()) for r in results]
     for r in results:
         if not r.declaration.get("variant_of"):
             fam = r.judgement.family
@@ -661,8 +664,9 @@ def _section_map(st: _Study) -> None:
     map_lines, st.blob["boundary"] = _map_section(
         st.out, st.opts.quick, st.workers, st.resume, st.progress
     )
-    st.lines += map_lines if st.lines else [TITLES["map"], "", *map_lines]
     st.summary += [ln for ln in map_lines if ln.startswith("- ")]
+    map_lines += ["", *_declared(st, "map"), ""]
+    st.lines += map_lines if st.lines else [TITLES["map"], "", *map_lines]
 
 
 #: the sections in the order of the report

@@ -105,7 +105,7 @@ ENGINE_ALIASES = {
 CLAIM_KEYS = (
     "name", "law", "scenario", "statistic", "window", "event", "at_least", "at_most",
     "conditions", "family_share", "seed", "overrides", "family", "control", "quote", "source",
-    "kind", "sensitivity", "joints", "relative_to", "start_gains",
+    "kind", "sensitivity", "joints", "relative_to", "start_gains", "nominal",
 )  # fmt: skip
 #: the keys of [claim.relative_to] beside --set keys
 RELATIVE_KEYS = ("law", "window", "event")
@@ -331,6 +331,9 @@ class Claim:
     #: K(0) = start_gains x K* for a model-reference law (its own and the reference's and
     #: the control's runs, each law its own K*; `ModelReferenceLaw.start_values`), or None
     start_gains: float | None = None
+    #: the nominal condition's values of drawn keys (within their bounds), where the
+    #: scenario's own value lies outside the family (a band of sizings); {} = the scenario's
+    nominal: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def seed(self) -> int:
@@ -379,6 +382,7 @@ class Claim:
             | ({"relative_to": self.relative_to.to_json()} if self.relative_to else {})
             | ({"start_gains": self.start_gains} if self.start_gains is not None else {})
             | ({"scenarios": list(self.family.scenarios)} if self.family.scenarios else {})
+            | ({"nominal": dict(self.nominal)} if self.nominal else {})
         )
 
     def runs_of(self, law: str, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -594,6 +598,7 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
         factors = _factors(family_raw, scn, own, law, b, where, notes if scn == scenario else [])
         _check_window(statistic, b, where)
     family = Family(tuple(factors), conditions, seed, paths)
+    nominal = _nominal(raw.get("nominal"), family, where)
     runs = _Runs(scenario, family, overrides, start, where)
     reference = _reference(raw.get("relative_to"), where, runs, law, statistic, notes)
     control = _control(raw.get("control"), where, runs, law, family, notes, reference)
@@ -623,6 +628,7 @@ def parse_claim(raw: Mapping[str, Any], path: Path, index: int) -> Claim:
         notes=tuple(notes),
         relative_to=reference,
         start_gains=start,
+        nominal=nominal,
     )
 
 
@@ -885,6 +891,31 @@ def _check_start(start: float | None, laws: list[str], where: _Where) -> None:
             "(it has no K*)",
             start,
         )
+
+
+def _nominal(value: Any, family: Family, where: _Where) -> dict[str, Any]:
+    """`nominal`: the nominal condition's values of keys the family draws, each within
+    its bounds (so the nominal condition is one of the family's)."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict) or not value:
+        raise where.error("nominal", 'a table of "drawn key" = value', value)
+    bounds = {f.key: f for f in family.factors}
+    out = {}
+    for key, v in _flat(value).items():
+        f = bounds.get(key)
+        if f is None:
+            raise where.error(
+                f"nominal.{key}",
+                "a key the family draws (" + (", ".join(bounds) or "none") + "); fix others "
+                "in overrides",
+                key,
+                got=False,
+            )
+        if not _num(v) or not f.lo <= v <= f.hi or (f.integer and not isinstance(v, int)):
+            raise where.error(f"nominal.{key}", f"a value in [{f.lo:g}, {f.hi:g}]", v)
+        out[key] = v
+    return out
 
 
 def _family_scenarios(value: Any, where: _Where, path: Path) -> tuple[str, ...]:

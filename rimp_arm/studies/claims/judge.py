@@ -284,14 +284,16 @@ def run_side(
 
     over = claim.runs_of(law, extra)
     key = json.dumps(
-        [claim.scenario, repr(claim.family), law, over, n], sort_keys=True, default=repr
+        [claim.scenario, repr(claim.family), claim.nominal, law, over, n],
+        sort_keys=True,
+        default=repr,
     )
     kept = _KEPT.get(key, {})
     if all(st in kept for st in stats_):
         echo(f"  {label}runs: as for an earlier claim (the same law, keys and conditions)")
         return kept
     t0 = time.perf_counter()
-    scn = load_for_run(claim.scenario, {**over, "scenario.nsim": 1}, law)
+    scn = load_for_run(claim.scenario, {**over, **claim.nominal, "scenario.nsim": 1}, law)
     res = run_scenario(scn)
     m = res.per_sim[0]
     nominal = {st: sample(st, res, 0, m, scn) for st in stats_}
