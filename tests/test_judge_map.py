@@ -90,7 +90,10 @@ def test_the_nominal_key_sets_the_nominal_condition(tmp_path):
             '{ "plant.payload_mass" = 50.0 }',
             "nominal.plant.payload_mass: must be a value in [20, 40]",
         ),
-        ('{ "plant.encoder_bits" = 11 }', "nominal.plant.encoder_bits: must be a key the family"),
+        (
+            '{ "plant.encoder_bits" = 11 }',
+            "nominal.plant.encoder_bits: must be a key the family draws (plant.payload_mass)",
+        ),
         ("3", "nominal: must be a table"),
     ],
 )
@@ -104,3 +107,28 @@ def test_a_bad_nominal_is_refused(tmp_path, nominal, message):
     with pytest.raises(ScenarioError) as exc:
         parse_claims(p)
     assert message in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("family", "nominal", "ok"),
+    [
+        ('"plant.payload_mass" = [20.0, 40.0]', '"plant.payload_mass" = 20.0', True),
+        ('"plant.payload_mass" = [20.0, 40.0]', '"plant.payload_mass" = 40.0', True),
+        ('"plant.encoder_bits" = [11, 13]', '"plant.encoder_bits" = 12', True),
+        ('"plant.encoder_bits" = [11, 13]', '"plant.encoder_bits" = 12.5', False),
+    ],
+)
+def test_the_nominal_may_be_any_value_of_the_family(tmp_path, family, nominal, ok):
+    """Both bounds are the family's; an integer key takes an integer."""
+    p = tmp_path / "claims.toml"
+    p.write_text(
+        '[[claim]]\nname = "c"\nlaw = "fixed_p"\nscenario = "pressure_drop"\n'
+        f'statistic = "within_1lsb"\nat_least = 0.5\nconditions = 2\nnominal = {{ {nominal} }}\n'
+        f"[claim.family]\n{family}\n"
+    )
+    if ok:
+        (claim,) = parse_claims(p)
+        assert claim.nominal
+    else:
+        with pytest.raises(ScenarioError, match="must be a value in"):
+            parse_claims(p)

@@ -73,12 +73,25 @@ def test_two_window_interval_covers_a_known_ratio():
         return max(ratio(a, b))
 
     iv = stats.ratio_interval(x, y, rms, rms, worst, seed=1, reps=400)
-    assert iv.lo <= iv.value <= iv.hi and iv.hi - iv.lo < 0.8
+    assert iv.lo <= iv.value <= iv.hi
     assert iv.lo < 2.0 * 1.15 and iv.hi > 2.0 * 0.87
+    # iid errors: sd of log(RMS ratio) = sqrt(1/(2*400) + 1/(2*300)) = 0.054, so the 95 %
+    # interval is about +-0.106 in log, 0.42 wide at 2 (the worst of two joints: wider)
+    assert 0.25 < iv.hi - iv.lo < 0.75
     const = stats.ratio_interval(np.ones((40, 1)), np.ones((40, 1)) * 2, rms, rms, worst)
     assert (const.lo, const.value, const.hi) == (0.5, 0.5, 0.5)
+    # one side constant, the other varying: still an interval (the varying side's)
+    half = stats.ratio_interval(np.ones((300, 2)), y, rms, rms, worst, seed=1, reps=200)
+    assert half.hi - half.lo > 0.02
+    # the block reported: the longer of the two sides' (the constant side has none)
+    bx, by = stats.block_length(x**2), stats.block_length(y**2)
+    assert iv.block == max(bx, by) and half.block == by
     short = stats.ratio_interval(x[:5], y[:5], rms, rms, worst)
     assert math.isnan(short.lo) and "fewer than" in short.method
+    # the fewest instants with an interval: MIN_ROWS in each window
+    n = stats.MIN_ROWS
+    assert math.isfinite(stats.ratio_interval(x[:n], y[:n], rms, rms, worst, reps=50).lo)
+    assert math.isnan(stats.ratio_interval(x[: n - 1], y[:n], rms, rms, worst).lo)
 
 
 def test_ratio_to_another_law_is_the_hand_made_ratio_and_the_swap_reverses_it(tmp_path):
@@ -231,3 +244,25 @@ def test_a_comparison_in_the_report(tmp_path):
     assert "relative to: law `computed_torque`" in report
     assert "comparison reversed" in report
     assert r.judgement.nominal["method"].startswith("none: a figure of the 1 kHz steps")
+
+
+def test_a_condition_counts_neither_runs_problem_and_names_its_joint():
+    from types import SimpleNamespace
+
+    from rimp_arm.studies.claims.judge import Sample, figure
+
+    claim = SimpleNamespace(
+        threshold=SimpleNamespace(op="at_most"), statistic=SimpleNamespace(joints="worst")
+    )
+    names = ["waist", "shoulder", "elbow"]
+    ok = Sample([1.0, 2.0, 6.0], names)
+    ref = Sample([2.0, 2.0, 2.0], names)
+    assert figure(claim, ok, ref) == (3.0, "elbow", "")
+    assert figure(claim, ok, None) == (6.0, "elbow", "")
+    # either run's problem is the condition's (a diverged reference is no comparison)
+    assert figure(claim, ok, Sample(ref.values, names, "diverged"))[2] == "diverged"
+    assert figure(claim, Sample(ok.values, names, "lost tracking"), ref)[2] == "lost tracking"
+    # the first joint deciding is named; a figure of the run names none; no figure none
+    assert figure(claim, Sample([6.0, 1.0, 1.0], names), None)[1] == "waist"
+    assert figure(claim, Sample([4.0], ["(run)"]), Sample([2.0], ["(run)"])) == (2.0, None, "")
+    assert figure(claim, Sample([1.0, math.nan, 1.0], names), None)[1] is None
