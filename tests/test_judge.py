@@ -683,3 +683,16 @@ def test_the_event_windows_and_within_one_lsb_include_their_bounds():
     for window in ("run", "after_event"):
         stat = SimpleNamespace(window=window, metric="within_1lsb")
         assert per_joint(stat, x) == [0.75]
+
+
+def test_a_span_window_is_open_below_and_closed_above():
+    """window = [t0, t1]: the instants t0 < t_k <= t1, the convention of the event windows."""
+    from types import SimpleNamespace
+
+    from rimp_arm.studies.claims.judge import window_mask
+
+    t = np.round(np.arange(0, 101) * 0.05, 9)  # 0 .. 5 s
+    scn = {"metrics": {"settle": 1.0, "window": 2.0}, "events": []}
+    sel = window_mask(SimpleNamespace(window=(1.0, 2.0), event=0), t, scn)
+    assert sel.sum() == 20 and not sel[t == 1.0].any() and sel[t == 2.0].all()
+    assert t[sel].min() == pytest.approx(1.05) and t[sel].max() == pytest.approx(2.0)
