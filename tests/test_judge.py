@@ -143,8 +143,9 @@ def test_three_valued_verdict_by_hand():
     # a control not rejected: a HOLDS is UNDECIDED; nothing else is passed by it
     assert stats.with_control("HOLDS", "HOLDS") == ("UNDECIDED", "control not rejected")
     assert stats.with_control("HOLDS", "UNDECIDED") == ("UNDECIDED", "control not rejected")
-    assert stats.with_control("FAILS", "HOLDS") == ("FAILS", "control not rejected")
-    assert stats.with_control("UNDECIDED", "HOLDS") == ("UNDECIDED", "control not rejected")
+    why = "control not rejected; the claim does not hold on its own"
+    assert stats.with_control("FAILS", "HOLDS") == ("FAILS", why)
+    assert stats.with_control("UNDECIDED", "HOLDS") == ("UNDECIDED", why)
     assert stats.with_control("FAILS", "FAILS") == ("FAILS", "")
     assert stats.with_control("HOLDS", "FAILS") == ("HOLDS", "")
     assert stats.with_control("HOLDS", None) == ("HOLDS", "")
@@ -526,7 +527,7 @@ def test_the_negative_control(tmp_path):
     # 3 conditions can show at most 0.292 of the family: never HOLDS, and said
     assert a.verdict == "UNDECIDED" and any("HOLDS needs at least 36" in n for n in a.notes)
     assert b.control is not None and b.control.verdict != "FAILS"
-    assert b.verdict == "UNDECIDED" and b.reason == "control not rejected"
+    assert b.verdict == "UNDECIDED" and b.reason.startswith("control not rejected")
     report = (tmp_path / "out" / "report.md").read_text()
     assert "control not rejected" in report and "### Negative control" in report
 

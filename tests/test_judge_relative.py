@@ -48,6 +48,10 @@ def test_pick_and_ratio_by_hand():
     assert pick("at_most", "most", [0.5, 2.0, 0.9], names) == (0.9, 2)
     assert pick("at_least", "most", [0.5, 2.0, 0.9], names) == (0.9, 2)
     assert pick("at_most", "elbow", [0.5, 2.0, 0.9], names) == (0.9, 2)
+    # any: the most favourable joint ("not on every joint" = at_most on any joint)
+    assert pick("at_most", "any", [0.5, 2.0, 0.9], names) == (0.5, 0)
+    assert pick("at_least", "any", [0.5, 2.0, 0.9], names) == (2.0, 1)
+    assert pick("at_most", "any", [math.nan, 2.0, 0.9], names) == (0.9, 2)
     # "most" holds iff more than half the joints hold: 2 of 3 pass at 1.0 -> passes
     v, _ = pick("at_most", "most", [0.5, 2.0, 0.9], names)
     assert stats.passes("at_most", v, 1.0)
@@ -146,11 +150,19 @@ def test_same_run_other_window_and_paths_cycle(tmp_path):
     window = [0.5, 1.5]
     [claim.family]
     scenario = ["electric_waist_swing", "electric_painting_line"]
+    [claim.control]
+    law = "pd_fixed"
     """
     (claim,) = parse_claims(_claims(tmp_path, body))
     lines: list[str] = []
     res = judge_claim(claim, echo=lines.append)
     assert not any("reference" in x for x in lines)  # the same run: no reference runs
+    # the control's ratio is of its own run's two windows, not over the claim's early one
+    half0 = {"scenario.duration": 2.5, "scenario.model": "electric_frictionless"}
+    late = _rms_model_error("electric_waist_swing", "pd_fixed", half0, 1.5, 2.5)
+    early = _rms_model_error("electric_waist_swing", "pd_fixed", half0, 0.5, 1.5)
+    want = np.sort(late / early)[1]
+    assert res.control.nominal["value"] == pytest.approx(want, rel=1e-12)
     rows = res.judgement.family["conditions"]
     assert [r["scenario"] for r in rows] == ["electric_waist_swing", "electric_painting_line"] * 2
     assert res.judgement.family["n"] == 2  # two distinct conditions: one per path
@@ -185,7 +197,11 @@ def test_same_run_other_window_and_paths_cycle(tmp_path):
         ),
         (
             MRAC + "[claim.relative_to]\nwindow = [1.0, 9.0]\n",
-            "window: must be [t0, t1] within the run of electric_waist_swing",
+            "[claim.relative_to].window: must be [t0, t1] within the run of electric_waist",
+        ),
+        (
+            MRAC + '[claim.relative_to]\nlaw = "mrac_spr"\n',
+            "[claim.relative_to]: must be a law, a window or a --set key that differs",
         ),
     ],
 )
@@ -252,17 +268,41 @@ def test_a_condition_counts_neither_runs_problem_and_names_its_joint():
     from rimp_arm.studies.claims.judge import Sample, figure
 
     claim = SimpleNamespace(
-        threshold=SimpleNamespace(op="at_most"), statistic=SimpleNamespace(joints="worst")
+        threshold=SimpleNamespace(op="at_most"),
+        statistic=SimpleNamespace(joints="worst", metric="rms_model_error_lsb"),
     )
     names = ["waist", "shoulder", "elbow"]
     ok = Sample([1.0, 2.0, 6.0], names)
     ref = Sample([2.0, 2.0, 2.0], names)
-    assert figure(claim, ok, ref) == (3.0, "elbow", "")
-    assert figure(claim, ok, None) == (6.0, "elbow", "")
-    # either run's problem is the condition's (a diverged reference is no comparison)
-    assert figure(claim, ok, Sample(ref.values, names, "diverged"))[2] == "diverged"
-    assert figure(claim, Sample(ok.values, names, "lost tracking"), ref)[2] == "lost tracking"
+    assert figure(claim, ok, ref) == (3.0, "elbow", "", "")
+    assert figure(claim, ok, None) == (6.0, "elbow", "", "")
+    # in a comparison of errors, the run that failed is infinitely worse; both: no figure
+    bad_ref = Sample(ref.values, names, "diverged")
+    bad_own = Sample(ok.values, names, "lost tracking")
+    assert figure(claim, ok, bad_ref) == (0.0, None, "", "the reference's run diverged")
+    assert figure(claim, bad_own, ref) == (math.inf, None, "", "the claim's run lost tracking")
+    assert figure(claim, bad_own, bad_ref)[2] == "lost tracking"
+    # a run's problem alone (no comparison) is the condition's
+    assert figure(claim, bad_own, None)[2] == "lost tracking"
+    # not an error figure (the current): a failed run is no comparison
+    cur = SimpleNamespace(threshold=claim.threshold, statistic=SimpleNamespace(
+        joints="worst", metric="rms_current"))  # fmt: skip
+    assert figure(cur, ok, bad_ref)[2] == "diverged"
     # the first joint deciding is named; a figure of the run names none; no figure none
     assert figure(claim, Sample([6.0, 1.0, 1.0], names), None)[1] == "waist"
-    assert figure(claim, Sample([4.0], ["(run)"]), Sample([2.0], ["(run)"])) == (2.0, None, "")
+    run = figure(claim, Sample([4.0], ["(run)"]), Sample([2.0], ["(run)"]))
+    assert run == (2.0, None, "", "")
     assert figure(claim, Sample([1.0, math.nan, 1.0], names), None)[1] is None
+    # x / 0 is a figure (+inf), not a missing one, for the worst joint too
+    two = names[:2]
+    assert figure(claim, Sample([1.0, 2.0], two), Sample([0.0, 1.0], two))[0] == math.inf
+
+
+def test_rms_in_rad_over_an_event_window_is_in_rad():
+    from rimp_arm.studies.claims.declare import Statistic
+    from rimp_arm.studies.claims.judge import per_joint
+
+    x = np.full((10, 2), 2.0)  # 2 LSB everywhere
+    for window in ("after_event", (0.0, 1.0)):
+        assert per_joint(Statistic("rms_error_rad", window), x, 0.01) == [0.02, 0.02]
+    assert per_joint(Statistic("rms_error_lsb", "after_event"), x, 0.01) == [2.0, 2.0]

@@ -251,7 +251,8 @@ def write_report(
         "## How to read the verdicts",
         "",
         "HOLDS: the statistic's 95% interval at the nominal condition (the scenario as given, "
-        "with the claim's overrides) lies on the passing side of the threshold, and the 95% "
+        "with the claim's overrides and its `nominal` keys) lies on the passing side of the "
+        "threshold, and the 95% "
         "Clopper-Pearson interval of the share of held-out conditions where the statistic "
         "passes lies at or above the declared share (`family_share`, default 0.9: the "
         'paper\'s "very rarely" read as "in at most 1 condition in 10"). FAILS: the '
@@ -420,7 +421,8 @@ def _joints_word(d: dict[str, Any]) -> str:
     if d["statistic"]["metric"] == "tool_path_rms_mm":
         return "one figure of the run"
     return {"worst": "every joint (the least favourable decides)", "most": "on most joints "
-            "(more than half)"}.get(rule, f"the {rule} joint")  # fmt: skip
+            "(more than half)", "any": "on any joint (the most favourable decides)"}.get(
+        rule, f"the {rule} joint")  # fmt: skip
 
 
 def _relative_lines(d: dict[str, Any]) -> list[str]:
@@ -440,6 +442,12 @@ def _relative_lines(d: dict[str, Any]) -> list[str]:
         out.append(f"- K(0) = {d['start_gains']:g} K* for every model-reference law")
     if d.get("scenarios"):
         out.append("- the family's paths, in turn: " + ", ".join(f"`{x}`" for x in d["scenarios"]))
+    if d.get("nominal"):
+        out.append(
+            "- the nominal condition: "
+            + ", ".join(f"`{k} = {v!r}`" for k, v in d["nominal"].items())
+            + " (inside the family; the scenario's own value lies outside it)"
+        )
     return out
 
 
@@ -490,6 +498,7 @@ def _family_lines(r: ClaimResult, j: Judgement) -> list[str]:
             _f(row["values"][k], 5) for k in keys
         )
         ok = "yes" if row["holds"] else ("no" + (f" ({row['problem']})" if row["problem"] else ""))
+        ok += f" ({row['note']})" if row.get("note") else ""
         lines.append(
             f"| {i} | {vals}{' | ' if keys else ''}{_f(row['value'])} | {row['joint']} | {ok} |"
         )

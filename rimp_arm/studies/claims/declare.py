@@ -92,10 +92,14 @@ RATIO_METRICS = (
     "max_abs_error_lsb", "rms_error_lsb", "rms_error_rad", "rms_model_error_lsb",
     "rms_current", "tool_path_rms_mm",
 )  # fmt: skip
+#: the error figures (lower is better) among them: in a comparison, a run that diverged or
+#: lost tracking is infinitely worse than one that ran
+ERROR_METRICS = tuple(m for m in RATIO_METRICS if m != "rms_current")
 #: how the joints decide: the joint least favourable to the claim, the claim on most
 #: joints (more than half: the value of the joint at rank n // 2 from the favourable end),
-#: or one joint by name
-JOINT_RULES = ("worst", "most")
+#: on any joint (the most favourable: "not on every joint" is "at_most on any"), or one
+#: joint by name
+JOINT_RULES = ("worst", "most", "any")
 #: the engine's own names of the after-settle figures, read as (statistic, window)
 ENGINE_ALIASES = {
     "within_1lsb_after_settle": ("within_1lsb", "after_settle"),
@@ -425,7 +429,7 @@ class Claim:
 
 
 #: bump when a result's layout changes: kept results of an older layout are judged again
-RESULT_LAYOUT = 1
+RESULT_LAYOUT = 2  # 2: a control not rejected leaves FAILS; comparisons
 
 
 # --------------------------------------------------------------------------- parsing
@@ -789,7 +793,7 @@ def _statistic(raw: Mapping[str, Any], where: _Where, law: str) -> Statistic:
             '"worst" or left out (a figure of the run has no joints)'
             if metric in RUN_METRICS
             else '"worst" (the joint least favourable to the claim), "most" (more than half '
-            "the joints) or a joint's name: " + ", ".join(JOINTS)
+            'the joints), "any" (at least one joint) or a joint\'s name: ' + ", ".join(JOINTS)
         )
         raise where.error("joints", allowed, joints)
     return Statistic(metric, window, event, joints)
@@ -1091,10 +1095,12 @@ class _Runs:
         for scn in dict.fromkeys(self.family.scenarios or (self.scenario,)):
             _check_draws(scn, over, law, self.family, self.where, label, self.scenario)
 
-    def check_window(self, stat: Statistic, law: str, extra: Mapping[str, Any]) -> None:
+    def check_window(
+        self, stat: Statistic, law: str, extra: Mapping[str, Any], label: str = ""
+    ) -> None:
         for scn in dict.fromkeys([self.scenario, *self.family.scenarios]):
-            base = _load(scn, self.over(law, extra), law, self.where, "window")
-            _check_window(stat, base, self.where)
+            base = _load(scn, self.over(law, extra), law, self.where, label or "window")
+            _check_window(stat, base, self.where, label)
 
 
 def _reference(
@@ -1133,7 +1139,7 @@ def _reference(
                 f"{where}: {label}.{key}: drawn by the family; allowed: a key the family does "
                 "not draw (the reference runs at the same conditions)"
             )
-    if ref_law is None and not over and window is None:
+    if ref_law in (None, law) and not over and window in (None, stat.window):
         raise where.error(
             label, "a law, a window or a --set key that differs from the claim's", raw
         )
@@ -1147,7 +1153,7 @@ def _reference(
             notes.append(
                 f"the reference's law {other} has no {', '.join(dropped)}: left out of its runs"
             )
-    runs.check_window(ref.statistic(stat), other, over)
+    runs.check_window(ref.statistic(stat), other, over, label)
     return ref
 
 
@@ -1245,13 +1251,13 @@ def _check_draws(
         raise ScenarioError(f"{where}: {label}: a drawn condition: {exc}") from None
 
 
-def _check_window(stat: Statistic, base, where: _Where) -> None:
+def _check_window(stat: Statistic, base, where: _Where, label: str = "") -> None:
     """An event window needs the event; a window [t0, t1] must lie within the run."""
     if isinstance(stat.window, tuple):
         duration = float(base["scenario"]["duration"])
         if stat.window[1] > duration:
             raise where.error(
-                "window",
+                f"{label}.window" if label else "window",
                 f"[t0, t1] within the run of {base.name} (0 to {duration:g} s)",
                 list(stat.window),
             )

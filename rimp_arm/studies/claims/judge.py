@@ -51,9 +51,10 @@ Echo = Callable[[str], None]
 
 def worst(op: str, values: list[float]) -> tuple[float, int]:
     """(the value of the joint least favourable to the claim, its index): the smallest
-    for at_least, the largest for at_most; NaN if any joint has none."""
+    for at_least, the largest for at_most; NaN if any joint has none (a ratio's x / 0 is
+    +inf, a figure)."""
     v = np.asarray(values, dtype=float)
-    if v.size == 0 or not np.isfinite(v).all():
+    if v.size == 0 or np.isnan(v).any():
         return math.nan, -1
     j = int(np.argmin(v) if op == "at_least" else np.argmax(v))
     return float(v[j]), j
@@ -62,21 +63,23 @@ def worst(op: str, values: list[float]) -> tuple[float, int]:
 def pick(op: str, rule: str, values: list[float], names: list[str]) -> tuple[float, int]:
     """(the value that decides, its joint's index) under the statistic's `joints` rule:
     "worst" (`worst`); "most": the joint at rank n // 2 from the most favourable (the
-    claim holds on more than half the joints iff it holds there), a joint without a figure
-    ranked least favourable; a joint's name: that joint (NaN if it has no figure)."""
+    claim holds on more than half the joints iff it holds there); "any": the most
+    favourable joint (the claim holds on at least one joint: the converse of "worst"); a
+    joint without a figure ranked least favourable; a joint's name: that joint (NaN if it
+    has no figure)."""
     if rule == "worst":
         return worst(op, values)
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return math.nan, -1
-    if rule == "most":
+    if rule in ("most", "any"):
         bad = -np.inf if op == "at_least" else np.inf
-        ranked = np.where(np.isfinite(v), v, bad)
+        ranked = np.where(np.isnan(v), bad, v)
         order = np.argsort(-ranked if op == "at_least" else ranked, kind="stable")
-        j = int(order[v.size // 2])
+        j = int(order[v.size // 2 if rule == "most" else 0])
     else:
         j = names.index(rule)
-    return (float(v[j]), j) if math.isfinite(v[j]) else (math.nan, -1)
+    return (float(v[j]), j) if not math.isnan(v[j]) else (math.nan, -1)
 
 
 def ratio(num: list[float], den: list[float]) -> list[float]:
@@ -144,7 +147,8 @@ def per_joint(stat: Statistic, x: np.ndarray, lsb_rad: float = 1.0) -> list[floa
             return [float(v) for v in (a <= 1.0).mean(axis=(0, 1))]
         if stat.metric == "max_abs_error_lsb":
             return [float(v) for v in a.max(axis=(0, 1))]
-        return [float(v) for v in np.sqrt((e**2).mean(axis=(0, 1)))]
+        rms = np.sqrt((e**2).mean(axis=(0, 1)))
+        return [float(v) for v in (rms * lsb_rad if stat.metric == "rms_error_rad" else rms)]
     out = []
     for j in range(x.shape[1]):  # `engine.results.JOINT_METRICS`
         e = x[:, j]
@@ -241,6 +245,9 @@ class Side:
     family: list[Sample]
     values: list[dict[str, Any]]
     scenarios: list[str]
+    #: the sampling instants (s) of the nominal series: a comparison is paired only on
+    #: the same instants
+    times: np.ndarray | None = None
 
 
 def sample(stat: Statistic, res: Any, i: int, m: Mapping[str, Any], scn: Any) -> Sample:
@@ -280,7 +287,7 @@ def run_side(
     statistics' samples of every run."""
     from rimp_arm.engine.loading import load_batch, load_for_run
     from rimp_arm.engine.runner import run_scenario
-    from rimp_arm.studies.claims.declare import split
+    from rimp_arm.studies.claims.declare import RUN_METRICS, split
 
     over = claim.runs_of(law, extra)
     key = json.dumps(
@@ -297,8 +304,10 @@ def run_side(
     res = run_scenario(scn)
     m = res.per_sim[0]
     nominal = {st: sample(st, res, 0, m, scn) for st in stats_}
-    nominal_series = {
-        st: None if st.metric == "tool_path_rms_mm" else series(st, res, 0, m, scn) for st in stats_
+    run_figure = {st: st.metric in RUN_METRICS for st in stats_}
+    nominal_series = {st: None if run_figure[st] else series(st, res, 0, m, scn) for st in stats_}
+    nominal_times = {
+        st: None if run_figure[st] else res.t[window_mask(st, res.t, scn)] for st in stats_
     }
     echo(f"  {label}nominal: run ({time.perf_counter() - t0:.1f} s)")
     t0 = time.perf_counter()
@@ -334,7 +343,7 @@ def run_side(
         st: Side(
             nominal[st], nominal_series[st], float(m["lsb_rad"]),
             [fam[i][st] for i in range(n)], [values[i] for i in range(n)],
-            [where[i] for i in range(n)],
+            [where[i] for i in range(n)], nominal_times[st],
         )
         for st in stats_
     }  # fmt: skip
@@ -344,14 +353,27 @@ def run_side(
     return sides
 
 
-def figure(claim: Claim, num: Sample, den: Sample | None) -> tuple[float, str | None, str]:
-    """(the value that decides, its joint, why the condition does not count): the
-    statistic, or its ratio to the reference's, under the `joints` rule."""
+def figure(claim: Claim, num: Sample, den: Sample | None) -> tuple[float, str | None, str, str]:
+    """(the value that decides, its joint, why the condition does not count, a note): the
+    statistic, or its ratio to the reference's, under the `joints` rule. In a comparison
+    of errors where one of the two runs diverged or lost tracking, that run is infinitely
+    worse: the ratio is +inf (the claim's run failed) or 0 (the reference's), judged
+    against the threshold like any ratio, the note saying so; both failed: no figure."""
+    from rimp_arm.studies.claims.declare import ERROR_METRICS
+
+    if (
+        den is not None
+        and bool(num.problem) != bool(den.problem)
+        and claim.statistic.metric in ERROR_METRICS
+    ):
+        mine = bool(num.problem)
+        note = f"the {'claim' if mine else 'reference'}'s run {num.problem or den.problem}"
+        return (math.inf if mine else 0.0), None, "", note
     problem = num.problem or (den.problem if den is not None else "")
     vals = num.values if den is None else ratio(num.values, den.values)
     v, j = pick(claim.threshold.op, claim.statistic.joints, vals, num.joints)
     joint = num.joints[j] if j >= 0 and num.joints != ["(run)"] else None
-    return v, joint, problem
+    return v, joint, problem, ""
 
 
 def nominal_interval(claim: Claim, num: Side, den: Side | None, seed: int) -> dict[str, Any]:
@@ -362,11 +384,15 @@ def nominal_interval(claim: Claim, num: Side, den: Side | None, seed: int) -> di
     `stats.ratio_interval` where they are two windows); a maximum or a figure of the 1 kHz
     steps has none (`stats.side_without_interval`)."""
     stat, thr = claim.statistic, claim.threshold
-    value, joint, problem = figure(claim, num.nominal, den.nominal if den else None)
+    value, joint, problem, note = figure(claim, num.nominal, den.nominal if den else None)
     out: dict[str, Any] = {
         "value": value, "joint": joint, "lo": math.nan, "hi": math.nan, "method": "",
         "block": None, "n": 0, "problem": problem,
     }  # fmt: skip
+    if note:
+        out["method"] = f"none: {note} (infinitely worse)"
+        out["side"] = "pass" if stats.passes(thr.op, value, thr.value) else "fail"
+        return out
     if problem:
         out["method"] = f"none: the run {problem}"
         out["side"] = "fail"
@@ -394,7 +420,12 @@ def nominal_interval(claim: Claim, num: Side, den: Side | None, seed: int) -> di
         iv = stats.bootstrap_interval(
             x, lambda d: decide(per_joint(stat, d, num.lsb_rad)), seed=rng, block_series=x**2
         )
-    elif claim.relative_to.window is None and len(x) == len(y):  # type: ignore[union-attr]
+    elif (
+        claim.relative_to.window is None  # type: ignore[union-attr]
+        and num.times is not None
+        and den.times is not None
+        and np.array_equal(num.times, den.times)
+    ):
         k = x.shape[1]  # the same instants of two runs: resampled together (paired)
         both = np.hstack([x, y])
         iv = stats.bootstrap_interval(
@@ -433,8 +464,8 @@ def judgement(claim: Claim, num: Side, den: Side | None, label: str, echo: Echo)
     thr = claim.threshold
     rows = []
     for i, a in enumerate(num.family):
-        v, joint, problem = figure(claim, a, den.family[i] if den is not None else None)
-        problem = problem or ("" if math.isfinite(v) else "no figure (no samples in the window)")
+        v, joint, problem, note = figure(claim, a, den.family[i] if den is not None else None)
+        problem = problem or ("" if not math.isnan(v) else "no figure (no samples in the window)")
         rows.append(
             {
                 "values": num.values[i],
@@ -443,6 +474,7 @@ def judgement(claim: Claim, num: Side, den: Side | None, label: str, echo: Echo)
                 "holds": not problem and stats.passes(thr.op, v, thr.value),
                 "problem": problem,
             }
+            | ({"note": note} if note else {})
             | ({"scenario": num.scenarios[i]} if claim.family.scenarios else {})
         )
     # conditions drawn alike are one condition (runs are deterministic): the share is over
@@ -489,8 +521,12 @@ def judge_claim(claim: Claim, quick: bool = False, echo: Echo | None = None) -> 
     if c is not None and c.swap:  # the reversed comparison, on the same runs
         control = judgement(claim, den, mine[stat], "control (swapped) ", echo)  # type: ignore[arg-type]
     elif c is not None:
-        side = run_side(claim, c.law or claim.law, c.overrides, [stat], n, echo, "control ")
-        control = judgement(claim, side[stat], den, "control ", echo)
+        # a reference that is another window of the claim's run is the control's run too
+        same = ref is not None and ref.same_run()
+        want = own if same else [stat]
+        side = run_side(claim, c.law or claim.law, c.overrides, want, n, echo, "control ")
+        cden = side[ref.statistic(stat)] if same else den  # type: ignore[union-attr]
+        control = judgement(claim, side[stat], cden, "control ", echo)
     verdict, reason = stats.with_control(main.verdict, control.verdict if control else None)  # type: ignore[arg-type]
     notes = list(claim.notes)
     need = stats.conditions_needed(claim.family_share)

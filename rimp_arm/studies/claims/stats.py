@@ -233,7 +233,7 @@ def ratio_interval(
         [combine(fx(a), fy(c)) for a, c in zip(resamples(x, bx), resamples(y, by), strict=True)]
     )
     alpha = 1 - LEVEL
-    lo, hi = (float(v) for v in np.nanquantile(vals, [alpha / 2, 1 - alpha / 2]))
+    lo, hi = (float(v) for v in np.quantile(vals, [alpha / 2, 1 - alpha / 2]))
     method = (
         f"two circular block bootstraps, blocks {bx} and {by} instants, {reps} resamples, "
         "percentile"
@@ -280,7 +280,9 @@ def with_control(verdict: Verdict, control: Verdict | None) -> tuple[Verdict, st
     comparison whose reversal is its control (`swap`) can FAIL because the reverse holds."""
     if control is None or control == "FAILS":
         return verdict, ""
-    return ("UNDECIDED" if verdict == "HOLDS" else verdict), "control not rejected"
+    if verdict == "HOLDS":
+        return "UNDECIDED", "control not rejected"
+    return verdict, "control not rejected; the claim does not hold on its own"
 
 
 def most_conditions_show(n: int) -> float:
