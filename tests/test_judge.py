@@ -143,9 +143,9 @@ def test_three_valued_verdict_by_hand():
     # a control not rejected: a HOLDS is UNDECIDED; nothing else is passed by it
     assert stats.with_control("HOLDS", "HOLDS") == ("UNDECIDED", "control not rejected")
     assert stats.with_control("HOLDS", "UNDECIDED") == ("UNDECIDED", "control not rejected")
-    why = "control not rejected; the claim does not hold on its own"
-    assert stats.with_control("FAILS", "HOLDS") == ("FAILS", why)
-    assert stats.with_control("UNDECIDED", "HOLDS") == ("UNDECIDED", why)
+    why = "control not rejected; the claim {} on its own"
+    assert stats.with_control("FAILS", "HOLDS") == ("FAILS", why.format("fails"))
+    assert stats.with_control("UNDECIDED", "HOLDS") == ("UNDECIDED", why.format("is undecided"))
     assert stats.with_control("FAILS", "FAILS") == ("FAILS", "")
     assert stats.with_control("HOLDS", "FAILS") == ("HOLDS", "")
     assert stats.with_control("HOLDS", None) == ("HOLDS", "")

@@ -282,7 +282,8 @@ def with_control(verdict: Verdict, control: Verdict | None) -> tuple[Verdict, st
         return verdict, ""
     if verdict == "HOLDS":
         return "UNDECIDED", "control not rejected"
-    return verdict, "control not rejected; the claim does not hold on its own"
+    alone = "fails" if verdict == "FAILS" else "is undecided"
+    return verdict, f"control not rejected; the claim {alone} on its own"
 
 
 def most_conditions_show(n: int) -> float:
