@@ -117,6 +117,12 @@ def test_bad_arguments_raise_named_errors_and_write_nothing(root, data):
             ),
             r"sinks\[1\] \(McapSink\) .*a.mcap: the same file as sinks\[0\]",
         ),
+        (  # one file on a case-insensitive file system (hypothesis found it: "same.MCAP")
+            lambda r: rimp_arm.run(
+                "pressure_drop", sinks=[McapSink(r / "a.mcap"), McapSink(r / "A.MCAP")]
+            ),
+            r"sinks\[1\] \(McapSink\) .*A.MCAP: the same file as sinks\[0\]",
+        ),
         (
             lambda r: rimp_arm.run("pressure_drop", sinks=[PlotSink(r / "dir_is_file" / "x.png")]),
             r"sinks\[0\] \(PlotSink\) .*: .*dir_is_file is a file, not a folder",

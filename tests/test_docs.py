@@ -39,8 +39,15 @@ TIMEOUT_S = 900
 # (regex of a command, replacement): the form the suite runs of a command that takes
 # minutes as written. The replacement keeps every option the page shows.
 QUICK: list[tuple[str, str]] = [
-    # the full reproduction is 6-8 min on 2 cores; --quick runs every section on short runs
-    (r"^rimp-arm reproduce(?!.*--quick)(.*)$", r"rimp-arm reproduce --quick\1"),
+    # the full reproduction is 11 min on 2 cores; --quick runs every section on short runs,
+    # on 2 workers (the machine's cores: 3.6 min in one process, the suite's longest step)
+    (
+        r"^rimp-arm reproduce(?!.*--quick)(?!.*--workers)(.*)$",
+        r"rimp-arm reproduce --quick --workers 2\1",
+    ),
+    # one section of the reproduction (docs/commands/reproduce.md): the README's
+    # reproduce --quick runs every section already; here the options shown must exist
+    (r"^rimp-arm reproduce --section \w+ --quick .*$", "rimp-arm reproduce --help"),
     # the 10^4-run Monte Carlo (4 min on 2 workers): the same command with 40 draws
     (r"--samples 10000", "--samples 40"),
     # benchmarks that take minutes (their figures are in docs/measurements.md): the script
@@ -357,8 +364,12 @@ def test_command_parsing():
         assert [b.lang for b in runnable(page)] == ["sh", "toml"]
     finally:
         page.unlink()
-    assert quick_form("rimp-arm reproduce --out d") == "rimp-arm reproduce --quick --out d"
+    want = "rimp-arm reproduce --quick --workers 2 --out d"
+    assert quick_form("rimp-arm reproduce --out d") == want
     assert quick_form("rimp-arm reproduce --quick") == "rimp-arm reproduce --quick"
+    assert quick_form("rimp-arm reproduce --section 4 --quick --out o") == (
+        "rimp-arm reproduce --help"
+    )
     assert expected("rimp-arm view out/x.rrd") == (1, "no display")
     assert expected("rimp-arm run x") == (0, None)
 

@@ -37,9 +37,11 @@ def parse_sets(items: list[str]) -> dict:
 def check_outputs(pairs: list[tuple[str, str | None]]) -> None:
     """Refuse, before any work, output paths that cannot be written: a directory, a parent
     that is a file or where nothing can be written (a missing folder is fine: it is made when
-    the output is written, and nothing is made here), or one file named for two outputs.
-    The one rule for every output, the command line's and the Python API's sinks alike."""
-    seen: dict[Path, str] = {}
+    the output is written, and nothing is made here), or one file named for two outputs,
+    also where the names differ only in case (one file on a case-insensitive file system:
+    macOS's and Windows' defaults). The one rule for every output, the command line's and
+    the Python API's sinks alike."""
+    seen: dict[str, str] = {}
     for option, value in pairs:
         if not value:
             continue
@@ -58,7 +60,7 @@ def check_outputs(pairs: list[tuple[str, str | None]]) -> None:
             raise ScenarioError(
                 f"{option} {value}: cannot write in {parent}: {exc.strerror}"
             ) from None
-        key = path.resolve()
+        key = str(path.resolve()).casefold()
         if key in seen:
             raise ScenarioError(f"{option} {value}: the same file as {seen[key]}; give another")
         seen[key] = f"{option} {value}"
