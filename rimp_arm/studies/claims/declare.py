@@ -392,8 +392,7 @@ class Claim:
     def runs_of(self, law: str, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """The --set keys of a run of `law` for this claim: K(0) (`start_gains`), then the
         claim's overrides less the controller parameters `law` lacks, then `extra`."""
-        over = control_overrides(self.overrides, dict(extra or {}), law)
-        return start_overrides(law, self.start_gains) | over
+        return run_overrides(self.overrides, self.start_gains, law, extra or {})
 
     def scenario_texts(self) -> list[str]:
         """The text of every scenario file the claim runs (the nominal one, the family's)."""
@@ -857,6 +856,15 @@ def _check_metric_law(metric: str, law: str, where: _Where, key: str) -> None:
             )
 
 
+def run_overrides(
+    overrides: Mapping[str, Any], start: float | None, law: str, extra: Mapping[str, Any]
+) -> dict[str, Any]:
+    """The --set keys of a run of `law` for a claim: K(0) (`start_overrides`), then the
+    claim's overrides less the controller parameters `law` lacks, then `extra` (the
+    reference's or the control's own); one rule for the judge and the checks before it."""
+    return start_overrides(law, start) | control_overrides(overrides, dict(extra), law)
+
+
 def start_overrides(law: str, factor: float | None) -> dict[str, Any]:
     """`controller.` keys starting a model-reference law at K(0) = factor x K*
     (`ModelReferenceLaw.start_values`); {} for another law, or without a factor."""
@@ -1087,7 +1095,7 @@ class _Runs:
         self.start, self.where = start, where
 
     def over(self, law: str, extra: Mapping[str, Any]) -> dict[str, Any]:
-        return start_overrides(law, self.start) | control_overrides(self.overrides, extra, law)
+        return run_overrides(self.overrides, self.start, law, extra)
 
     def check(self, law: str, extra: Mapping[str, Any], label: str) -> None:
         over = self.over(law, extra)

@@ -315,9 +315,9 @@ def run_side(
     values: dict[int, dict[str, Any]] = {}
     where: dict[int, str] = {}
     for name, (idx, draws) in split(claim.family, claim.scenario, n, over).items():
-        for i in idx:
+        for pos, i in enumerate(idx):
             where[i] = name
-            values[i] = {k: v[idx.index(i)] for k, v in draws.items()}
+            values[i] = {k: v[pos] for k, v in draws.items()}
         if not idx:
             continue
         if not draws:  # nothing drawn: every condition of this path alike (deterministic)
