@@ -222,6 +222,33 @@ def list_defaults(model: str) -> dict[str, dict[str, object]]:
     return out
 
 
+def _list_learned(w: int) -> None:
+    """The shipped learned laws (controllers/policies), with their training record."""
+    from rimp_arm.config.learned import read_policy, shipped
+
+    print("learned laws (--controller learned:NAME, or learned:PATH.json of `rimp-arm train`):")
+    for name, path in shipped().items():
+        label = f"learned:{name}"
+        try:
+            data = read_policy(path)
+        except ScenarioError as exc:
+            print(f"  {label:{w}s} (invalid: {exc})")
+            continue
+        rec = data.get("record", {})
+        r, b = rec.get("reward", {}), rec.get("budget", {})
+        print(
+            f"  {label:{w}s} a {data['kind']} per-joint policy for the {data['model']} arm at "
+            f"{data['period_s']:g} s, {b.get('episodes', '?')} training episodes"
+        )
+        if {"train", "held_out", "law24_held_out"} <= set(r):
+            print(
+                f"      reward per step: training {r['train']:.4f}, held-out {r['held_out']:.4f}"
+                f" (law (24) at nominal K_p: {r['law24_train']:.4f}, {r['law24_held_out']:.4f})"
+            )
+        if "trained_by" in rec:
+            print(f"      trained by: {rec['trained_by']}")
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from rimp_arm.config.scenario import load
     from rimp_arm.controllers import REGISTRY
@@ -250,6 +277,7 @@ def cmd_list(args: argparse.Namespace) -> int:
             measured = p.nominal is not None and value is not p.default
             note = f" (this arm's; without a plant {_shown(p.default)})" if measured else ""
             print(f"      {key} = {_shown(value)}{note}: {p.doc}")
+    _list_learned(w)
     print("models ([scenario] model):")
     for name, cls in PLANTS.items():
         print(f"  {name:{w}s} {cls.description}")
@@ -325,6 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
     from rimp_arm.studies.claims.command import add_parsers as _judge
 
     _judge(sub)
+    from rimp_arm.studies.train import add_parsers as _train
+
+    _train(sub)
     return p
 
 

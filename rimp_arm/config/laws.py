@@ -1,6 +1,7 @@
 """A law of the user's own, named by its file: `--controller my_law.py` (the file's one
 `Controller` subclass) or `my_law.py:MyLaw`, in a scenario's `[controller] name`, a claims
-file's `law`, `rimp-arm tune LAW` and `rimp_arm.run(controller=...)`.
+file's `law`, `rimp-arm tune LAW` and `rimp_arm.run(controller=...)`. A learned law,
+`learned:NAME` or `learned:PATH.json` (`rimp_arm.config.learned`), is named by its file too.
 
 The file is imported once per process and its class registered in `controllers.REGISTRY`
 under the name as given, so everything that looks a law up by name (validation, the
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rimp_arm.config.learned import is_learned_law, law_class, policy_path
 from rimp_arm.controllers import REGISTRY, Controller
 from rimp_arm.errors import ScenarioError
 
@@ -33,7 +35,23 @@ FILE_LAW = re.compile(r"^(?P<path>.+\.py)(?::(?P<cls>[A-Za-z_]\w*))?$")
 
 
 def is_file_law(name: object) -> bool:
-    return isinstance(name, str) and FILE_LAW.match(name) is not None
+    """A law named by a file: PATH.py[:Class], or a learned law (learned:NAME|PATH.json)."""
+    return isinstance(name, str) and (FILE_LAW.match(name) is not None or is_learned_law(name))
+
+
+def law_file(name: str) -> Path | None:
+    """The file a law named by its file reads (None for a registered law)."""
+    if is_learned_law(name):
+        return policy_path(name)
+    m = FILE_LAW.match(name) if isinstance(name, str) else None
+    return Path(m["path"]).expanduser() if m else None
+
+
+def law_digest(name: str) -> str:
+    """sha256 of the file a law named by its file reads ('' for a registered law): what a
+    kept result depends on besides the law's name."""
+    path = law_file(name) if is_file_law(name) else None
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path and path.is_file() else ""
 
 
 def resolve_law(name: str, where: str = "") -> type[Controller]:
@@ -41,12 +59,20 @@ def resolve_law(name: str, where: str = "") -> type[Controller]:
     registered on first use); ScenarioError naming `where`, the file and what is wrong."""
     if isinstance(name, str) and name in REGISTRY:
         return REGISTRY[name]
-    m = FILE_LAW.match(name) if isinstance(name, str) else None
     head = f"{where}: " if where else ""
+    if is_learned_law(name):
+        cls = law_class(name, where)
+        problem = decentralisation_problem(cls, period=cls.train_period)
+        if problem:
+            raise ScenarioError(f"{head}{name}: not decentralised: {problem}")
+        REGISTRY[name] = cls
+        return cls
+    m = FILE_LAW.match(name) if isinstance(name, str) else None
     if m is None:
         raise ScenarioError(
-            f"{head}{name!r}: unknown controller; allowed: {', '.join(REGISTRY)}, or a law "
-            "of your own as PATH.py or PATH.py:ClassName"
+            f"{head}{name!r}: unknown controller; allowed: {', '.join(REGISTRY)}, a law "
+            "of your own as PATH.py or PATH.py:ClassName, or a learned law as learned:NAME "
+            "or learned:PATH.json"
         )
     path = Path(m["path"]).expanduser()
     if not path.is_file():

@@ -216,7 +216,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "name": Key(
             lambda v: isinstance(v, str) and (v in REGISTRY or is_file_law(v)),
             " | ".join(f'"{n}"' for n in REGISTRY) + ', or a law of your own: "PATH.py" or '
-            '"PATH.py:ClassName"',
+            '"PATH.py:ClassName", or a learned law: "learned:NAME" or "learned:PATH.json"',
             required=True,
         ),
         "period": Key(
@@ -599,6 +599,17 @@ def _check_controller(data: dict[str, Any], where: str, timestep: float) -> None
     if ctrl["period"] is None:
         ctrl["period"] = cls.default_period
     _check_multiple(where, "[controller].period", ctrl["period"], timestep)
+    trained = getattr(cls, "train_period", None)  # a learned law: its arm and period only
+    if trained is not None and cls.model != model:
+        raise ScenarioError(
+            f"{where}: [controller].name: {ctrl['name']} was trained on the {cls.model} arm; "
+            f"this scenario's model is {model!r}; allowed: a scenario of model = {cls.model!r}"
+        )
+    if trained is not None and abs(ctrl["period"] - trained) > 1e-12:
+        raise ScenarioError(
+            f"{where}: [controller].period: {ctrl['name']} was trained at {trained!r} s (its "
+            f"weights are per interval); got {ctrl['period']!r}; allowed: {trained!r}"
+        )
     if ref["case"] == "B":
         preview = ref["preview"] if ref["preview"] is not None else 0
         if cls.preview > preview:

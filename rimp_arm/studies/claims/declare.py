@@ -420,8 +420,21 @@ class Claim:
             "quick": quick,
             "versions": [__version__, mujoco.__version__, np.__version__, arch.__version__],
         }
+        files = self.law_files()
+        if files:  # a law named by its file: its content (only then, so other keys stay)
+            blob["law_files"] = files
         text = json.dumps(blob, sort_keys=True, default=repr)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def law_files(self) -> dict[str, str]:
+        """sha256 of the file of every law of the claim named by its file (a law of the
+        user's own, a learned law): a kept result is stale when the file changed."""
+        from rimp_arm.config.laws import is_file_law, law_digest
+
+        laws = [self.law]
+        laws += [self.control.law] if self.control is not None else []
+        laws += [self.relative_to.law] if self.relative_to is not None else []
+        return {n: law_digest(n) for n in sorted({x for x in laws if is_file_law(x)})}
 
     def slug(self) -> str:
         return re.sub(r"[^A-Za-z0-9]+", "-", self.name).strip("-").lower()[:48] or "claim"
@@ -724,9 +737,12 @@ def _law(raw: Mapping[str, Any], where: _Where, key: str = "law") -> str:
 
     law = raw.get(key)
     if isinstance(law, str) and is_file_law(law) and law not in REGISTRY:
-        p = Path(law.split(":")[0])
-        if not p.is_absolute() and (where.path.parent / p).exists():
-            law = str(where.path.parent / law)  # relative to the claims file, as scenarios
+        prefix = "learned:" if law.startswith("learned:") else ""
+        rest = law.removeprefix(prefix)
+        p = Path(rest.split(":")[0])
+        here = where.path.parent
+        if p.suffix in (".py", ".json") and not p.is_absolute() and (here / p).exists():
+            law = prefix + str(here / rest)  # relative to the claims file, as scenarios
         resolve_law(law, f"{where}: {key}")
         return law
     if not isinstance(law, str) or law not in REGISTRY:

@@ -1,0 +1,333 @@
+"""Learned per-joint laws (issue 32): the policy classes against hand-computed forward
+passes, law (24) inside both classes (bit for bit the bundled `fixed_p`), the trainer's
+score against a GymEnv stepped by hand, a learned-law file run by name like any law and
+refused naming file and key when it cannot be one, and `rimp-arm train` with checkpoints
+and `--resume` (2 + 2 generations = 4)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import rimp_arm
+from rimp_arm.config.learned import policy_json, read_policy, shipped
+from rimp_arm.config.laws import decentralisation_problem, resolve_law
+from rimp_arm.controllers import learned as L
+from rimp_arm.errors import ScenarioError
+
+LSB = 2 * math.pi / 4096
+SHORT = {"scenario.duration": 4.0, "events.0.t": 2.0}
+
+
+def _policy(tmp_path, kind="linear", theta=None, kp=(0.9241, 2.342, 2.103), name="p.json", **kw):
+    theta = L.law24_weights(kind) if theta is None else np.asarray(theta)
+    args = dict(lsb=LSB, period=0.05, model="rimp1000", record={"note": "test"}) | kw
+    p = tmp_path / name
+    p.write_text(policy_json(kind, theta, np.asarray(kp), **args))
+    return p
+
+
+# --------------------------------------------------------------------------- the classes
+
+
+def _hand_linear(theta, psi, ref, u_prev, kp, dt):
+    out = np.zeros_like(psi)
+    for s in range(psi.shape[0]):
+        for j in range(psi.shape[1]):
+            t = theta[j]
+            z = [kp[j] * (ref[s, j, i] - psi[s, j]) / dt for i in range(3)]
+            u = t[0] * z[0] + t[1] * z[1] + t[2] * z[2] + t[3] * u_prev[s, j]
+            u += t[4] * psi[s, j] / math.pi + t[5]
+            out[s, j] = min(1.0, max(-1.0, u))
+    return out
+
+
+def _hand_mlp(theta, psi, ref, u_prev, kp, dt, lsb):
+    out = np.zeros_like(psi)
+    for s in range(psi.shape[0]):
+        for j in range(psi.shape[1]):
+            t = list(theta[j])
+            e = [ref[s, j, i] - psi[s, j] for i in range(3)]
+            x = [math.asinh(v / lsb) / 4.0 for v in e] + [u_prev[s, j], psi[s, j] / math.pi]
+            w1, b1 = t[:40], t[40:48]
+            w2, b2 = t[48:56], t[56]
+            h = [math.tanh(sum(w1[5 * k + i] * x[i] for i in range(5)) + b1[k]) for k in range(8)]
+            r = 0.2 * math.tanh(sum(w2[k] * h[k] for k in range(8)) + b2)
+            out[s, j] = min(1.0, max(-1.0, kp[j] * e[1] / dt + r))
+    return out
+
+
+@pytest.mark.parametrize("kind", ["linear", "mlp"])
+def test_command_is_the_documented_formula(kind):
+    rng = np.random.default_rng(3)
+    psi = rng.normal(0, 0.3, (4, 3))
+    ref = psi[..., None] + rng.normal(0, 0.01, (4, 3, 3)) * [1, 2, 3]
+    u_prev = rng.uniform(-0.5, 0.5, (4, 3))
+    kp = np.array([0.9, 2.3, 2.1])
+    theta = rng.normal(0, 0.5, (3, L.SIZES[kind]))
+    got = L.command(kind, theta, psi, ref, u_prev, kp, 0.05, LSB)
+    if kind == "linear":
+        want = _hand_linear(theta, psi, ref, u_prev, kp, 0.05)
+    else:
+        want = _hand_mlp(theta, psi, ref, u_prev, kp, 0.05, LSB)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    assert (np.abs(got) < 1).any() and (np.abs(got) == 1).any() or kind == "mlp"
+    # one weight set per simulation (the trainer's population) = each set on its own
+    per = np.stack([theta, 2 * theta, -theta, theta])
+    got = L.command(kind, per, psi, ref, u_prev, kp, 0.05, LSB)
+    for s in range(4):
+        one = L.command(kind, per[s], psi[s : s + 1], ref[s : s + 1], u_prev[s : s + 1], kp, 0.05, LSB)
+        np.testing.assert_array_equal(got[s], one[0])
+
+
+@pytest.mark.parametrize("kind", ["linear", "mlp"])
+def test_both_classes_start_at_law_24(kind):
+    rng = np.random.default_rng(0)
+    psi = rng.normal(0, 0.3, (5, 3))
+    ref = psi[..., None] + rng.normal(0, 0.01, (5, 3, 3))
+    kp = np.array([0.9, 2.3, 2.1])
+    theta = L.law24_weights(kind, rng=np.random.default_rng(1))
+    got = L.command(kind, theta, psi, ref, rng.normal(size=(5, 3)), kp, 0.05, LSB)
+    np.testing.assert_array_equal(got, np.clip(kp * (ref[..., 1] - psi) / 0.05, -1, 1))
+    # negative control: the start is not any weights at all
+    theta[:, -1] = 0.5
+    other = L.command(kind, theta, psi, ref, np.zeros((5, 3)), kp, 0.05, LSB)
+    assert not np.array_equal(other, got)
+
+
+def test_a_law_24_file_runs_bit_for_bit_as_fixed_p(tmp_path):
+    kp = [0.9241, 2.342, 2.103]
+    p = _policy(tmp_path, kp=kp)
+    mine = rimp_arm.run("pressure_drop", controller=f"learned:{p}", overrides=SHORT)
+    bundled = rimp_arm.run("pressure_drop", controller="fixed_p", overrides=SHORT | {"controller.kp": kp})
+    np.testing.assert_array_equal(mine.psi, bundled.psi)
+    assert mine.metrics["joints"] == bundled.metrics["joints"]
+    off = _policy(tmp_path, kp=[k * 0.5 for k in kp], name="half.json")
+    half = rimp_arm.run("pressure_drop", controller=f"learned:{off}", overrides=SHORT)
+    assert not np.array_equal(half.psi, mine.psi)
+
+
+def test_the_trainers_score_is_the_envs_reward():
+    """Evaluator (one VecEnv for a population) against the dm_env Environment stepped with
+    the learned law's own commands (`LearnedLaw.step`, as a run makes them): the mean
+    scaled reward per step, candidate by candidate."""
+    from rimp_arm.env import Environment
+    from rimp_arm.env._scale import bound_counts, scaled_reward
+    from rimp_arm.studies.claims.declare import Family
+    from rimp_arm.studies.train import Conditions, Evaluator
+
+    rng = np.random.default_rng(5)
+    thetas = np.stack([L.law24_weights("mlp")] + [rng.normal(0, 0.3, (3, 57)) for _ in range(2)])
+    conds = Conditions(("pressure_drop",), Family((), 1, 0), "t", dict(SHORT))
+    ev = Evaluator(conds, 3, "mlp", "test")
+    got = ev.score(thetas)
+    ev.close()
+    bound = bound_counts(12, np.ones(3))
+
+    def reward(err_lsb, obs):
+        return float(scaled_reward(np.asarray(err_lsb)[None], bound)[0])
+
+    for i, theta in enumerate(thetas):
+        env = Environment("pressure_drop", preview=2, reward=reward, overrides=SHORT)
+        law = L.LearnedLaw(0.05, 3, LSB)
+        law.kind, law.theta, law.kp_ref, law.train_lsb = "mlp", theta, ev.kp_ref, ev.lsb
+        law.reset(1)
+        ts, total = env.reset(), 0.0
+        while not ts.last():
+            o = ts.observation
+            u = law.step(o["encoder"][None], o["reference"][None], 50)[0, 0]
+            ts = env.step(u)
+            total += ts.reward
+        assert got[i] == pytest.approx(total / ev.steps[0], rel=1e-12)
+    assert len(set(np.round(got, 9))) == 3  # the candidates differ: the check can fail
+
+
+# --------------------------------------------------------------------------- files and names
+
+
+def _edit(tmp_path, **changes):
+    p = _policy(tmp_path)
+    data = json.loads(p.read_text())
+    for k, v in changes.items():
+        if v is None:
+            del data[k]
+        else:
+            data[k] = v
+    p.write_text(json.dumps(data))
+    return p
+
+
+@pytest.mark.parametrize(
+    "changes, key, allowed",
+    [
+        ({"format": "something"}, "format", "rimp-arm learned law"),
+        ({"version": 2}, "version", "1"),
+        ({"kind": "transformer"}, "kind", '"linear" or "mlp"'),
+        ({"model": "puma"}, "model", '"rimp1000"'),
+        ({"period_s": -1}, "period_s", "(0, 10)"),
+        ({"kp_ref": [1.0, 2.0]}, "kp_ref", "3 positive numbers"),
+        ({"weights": [[0.0] * 6] * 2}, "weights", "3 lists"),
+        ({"weights": [[0.0] * 5] * 3}, "weights", "of 6 finite numbers"),
+        ({"weights": None}, "weights", "of 6 finite numbers"),
+        ({"record": [1]}, "record", "an object"),
+    ],
+)
+def test_a_bad_file_is_refused_naming_file_key_and_what_is_allowed(tmp_path, changes, key, allowed):
+    p = _edit(tmp_path, **changes)
+    with pytest.raises(ScenarioError) as e:
+        read_policy(p)
+    msg = str(e.value)
+    assert str(p) in msg and f"{key}: allowed: " in msg and allowed in msg, msg
+    read_policy(_policy(tmp_path, name="good.json"))  # the same file unedited is read
+
+
+def test_non_finite_weights_and_broken_json_are_refused(tmp_path):
+    p = _policy(tmp_path)
+    p.write_text(p.read_text().replace("1.0", "NaN", 1))
+    with pytest.raises(ScenarioError, match="weights: allowed"):
+        read_policy(p)
+    p.write_text("{not json")
+    with pytest.raises(ScenarioError, match="not a readable JSON file"):
+        read_policy(p)
+
+
+def test_names_the_command_line_refuses(tmp_path):
+    def run(*args):
+        return subprocess.run(
+            [sys.executable, "-m", "rimp_arm", "run", *args, "--quiet"],
+            capture_output=True,
+            text=True,
+            cwd=tmp_path,
+        )
+
+    p = run("pressure_drop", "--controller", "learned:nowhere.json")
+    assert p.returncode == 2 and "no such file" in p.stderr and "Traceback" not in p.stderr
+    p = run("pressure_drop", "--controller", "learned:no_such_policy")
+    assert p.returncode == 2 and "no shipped learned law 'no_such_policy'" in p.stderr
+    assert "learned:rimp1000_linear" in p.stderr  # what is allowed
+    pol = _policy(tmp_path)
+    p = run("electric_painting_line", "--controller", f"learned:{pol}")
+    assert p.returncode == 2 and "trained on the rimp1000 arm" in p.stderr, p.stderr
+    p = run("pressure_drop", "--controller", f"learned:{pol}", "--set", "controller.period=0.02")
+    assert p.returncode == 2 and "[controller].period" in p.stderr and "0.05" in p.stderr
+
+
+def test_a_learned_law_passes_the_decentralisation_check_a_coupled_one_fails(tmp_path):
+    rng = np.random.default_rng(2)
+    p = _policy(tmp_path, kind="mlp", theta=rng.normal(0, 0.5, (3, 57)))
+    cls = resolve_law(f"learned:{p}")
+    assert decentralisation_problem(cls, period=0.05) == ""
+
+    class Coupled(cls):  # negative control: joint 0 reads joint 1's command
+        def _law(self, psi, ref, nstep):
+            u = super()._law(psi, ref, nstep)
+            u[..., 0] += 0.1 * u[..., 1]
+            return u
+
+    assert "changing joint 1" in decentralisation_problem(Coupled, period=0.05)
+
+
+def test_shipped_laws_are_listed_and_run_by_name():
+    names = shipped()
+    assert {"rimp1000_linear", "rimp1000_mlp"} <= set(names)
+    out = subprocess.run(
+        [sys.executable, "-m", "rimp_arm", "list"], capture_output=True, text=True, check=True
+    ).stdout
+    for name, path in names.items():
+        data = read_policy(path)
+        assert f"learned:{name}" in out
+        assert f"trained by: {data['record']['trained_by']}" in out
+        assert path.stat().st_size < 64_000  # small enough for the repository
+    r = rimp_arm.run("pressure_drop", controller="learned:rimp1000_linear", overrides=SHORT)
+    assert not r.metrics["diverged"] and r.metrics["controller"] == "learned:rimp1000_linear"
+
+
+def test_a_claims_result_is_keyed_by_the_policy_files_content(tmp_path):
+    from rimp_arm.studies.claims.declare import parse_claims
+
+    pol = _policy(tmp_path)
+    claims = tmp_path / "claims.toml"
+    claims.write_text(
+        f'[[claim]]\nname = "mine"\nlaw = "learned:{pol.name}"\nscenario = "pressure_drop"\n'
+        'statistic = "within_1lsb"\nat_least = 0.95\nconditions = 2\n'
+    )
+    (claim,) = parse_claims(claims)
+    assert claim.law == f"learned:{pol}"  # relative to the claims file
+    before = claim.key(False)
+    _policy(tmp_path, kp=(1.0, 2.0, 2.0))  # the same name, other weights
+    assert claim.key(False) != before
+
+
+# --------------------------------------------------------------------------- rimp-arm train
+
+TINY = """
+[train]
+scenario = ["pressure_drop"]
+conditions = 2
+seed = 3
+overrides = { "scenario.duration" = 2.0, "events.0.t" = 1.0 }
+[train.family]
+"plant.payload_mass" = [0.0, 40.0]
+[held_out]
+scenario = ["{held}"]
+conditions = 1
+overrides = { "scenario.duration" = 2.0, "events.0.t" = 1.0 }
+[linear]
+generations = 2
+popsize = 4
+[mlp]
+generations = 2
+popsize = 4
+"""
+
+
+def _train(tmp_path, *args):
+    spec = tmp_path / "tiny.toml"
+    held = rimp_arm.config.learned.policies_dir().parent.parent / "scenarios/claims/held_out"
+    spec.write_text(TINY.replace("{held}", str(held / "pressure_drop_circle.toml")))
+    return subprocess.run(
+        [sys.executable, "-m", "rimp_arm", "train", str(spec), "--quiet", *args],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+
+
+def test_train_writes_a_policy_that_runs_by_path(tmp_path):
+    p = _train(tmp_path, "--policy", "mlp", "--out", "mlp")
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "mlp"
+    data = read_policy(out / "policy.json")
+    rec = data["record"]
+    assert data["kind"] == "mlp" and data["model"] == "rimp1000"
+    assert rec["budget"]["generations"] == 2 and rec["budget"]["episodes"] == 2 * 5 * 2
+    assert rec["optimizer"] == "cmaes.SepCMA" and rec["seed"] == 0
+    assert set(rec["versions"]) >= {"rimp-arm", "mujoco", "numpy", "cmaes"}
+    assert len(rec["train"]["drawn"]) == 2 and len(rec["held_out"]["drawn"]) == 1
+    assert (out / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len((out / "history.csv").read_text().splitlines()) == 3
+    assert "law (24), start" in p.stdout and "learned mlp" in p.stdout
+    r = rimp_arm.run("pressure_drop", controller=f"learned:{out / 'policy.json'}", overrides=SHORT)
+    assert not r.metrics["diverged"]
+    # a kept training is not overwritten by accident
+    again = _train(tmp_path, "--policy", "mlp", "--out", "mlp")
+    assert again.returncode == 2 and "--resume" in again.stderr
+
+
+def test_resume_continues_exactly(tmp_path):
+    straight = _train(tmp_path, "--out", "a", "--generations", "4")
+    assert straight.returncode == 0, straight.stderr
+    first = _train(tmp_path, "--out", "b", "--generations", "2")
+    assert first.returncode == 0, first.stderr
+    other = _train(tmp_path, "--out", "b", "--generations", "4", "--seed", "1", "--resume")
+    assert other.returncode == 2 and "another seed" in other.stderr  # refused, named
+    resumed = _train(tmp_path, "--out", "b", "--generations", "4", "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    a = read_policy(tmp_path / "a/policy.json")
+    b = read_policy(tmp_path / "b/policy.json")
+    assert a["weights"] == b["weights"] and a["record"]["reward"] == b["record"]["reward"]
+    start = L.law24_weights("linear").tolist()
+    assert a["weights"] != start  # it moved: the equality is not of two unchanged starts
