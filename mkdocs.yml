@@ -28,6 +28,7 @@ nav:
       - sweep: commands/sweep.md
       - tune: commands/tune.md
       - judge: commands/judge.md
+      - train: commands/train.md
   - What it finds: results.md
   - From Python: python.md
   - Metrics: metrics.md

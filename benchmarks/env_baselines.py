@@ -7,7 +7,8 @@ learned policy has numbers to beat.
 The reward is the environment's default (scaled: 1 at zero error, falling with the error in
 encoder counts, `rimp_arm.env._scale`). Random: uniform in [-1, 1] and in [-0.05, 0.05]
 (seed 0). The paper's laws are the residual mode's zero action (`action="residual"`, with
-`residual_law` (ii) (24)+(23) or the fixed (24)), built as `rimp-arm run` builds them.
+`residual_law` (ii) (24)+(23) or the fixed (24)), built as `rimp-arm run` builds them; the
+shipped learned laws of the environment's arm likewise (`residual_law="learned:NAME"`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import rimp_arm.env  # noqa: F401  (registers the ids)
+from rimp_arm.errors import ScenarioError
 
 
 def episode(env, policy) -> tuple[float, int]:
@@ -38,11 +40,18 @@ def baselines(env_id: str) -> list[tuple[str, float, int]]:
     out.append(
         ("random, uniform [-0.05, 0.05]", *episode(env, lambda o: rng.uniform(-0.05, 0.05, 3)))
     )
+    from rimp_arm.config.learned import shipped
+
+    learned = [(f"learned:{n} (`rimp-arm train`)", f"learned:{n}") for n in shipped()]
     for name, law in (
         ("paper's law (ii), (24)+(23)", "sampled_proportional"),
         ("fixed (24)", "fixed_p"),
+        *learned,
     ):
-        res = gym.make(env_id, action="residual", residual_law=law)
+        try:
+            res = gym.make(env_id, action="residual", residual_law=law)
+        except ScenarioError:  # a learned law of another arm
+            continue
         out.append(
             (f"{name}: the residual mode's zero action", *episode(res, lambda o: np.zeros(3)))
         )

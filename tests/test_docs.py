@@ -60,6 +60,13 @@ QUICK: list[tuple[str, str]] = [
         r"\1 \2 --help",
     ),
     (r"benchmarks/fuzz_cli\.py 3000", "benchmarks/fuzz_cli.py 20"),
+    # a training is minutes (docs/commands/train.md has the times): one generation of two
+    # candidates, with the file, class and folder shown (a --generations shown is
+    # overridden: the last one counts)
+    (
+        r"^(rimp-arm train (?!.*--help).*)$",
+        r"\1 --generations 1 --popsize 2 --eval-every 1",
+    ),
 ]
 
 # (regex of a command, exit status, regex of stderr): documented outcomes on a machine

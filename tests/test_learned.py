@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import rimp_arm
-from rimp_arm.config.learned import policy_json, read_policy, shipped
 from rimp_arm.config.laws import decentralisation_problem, resolve_law
+from rimp_arm.config.learned import policy_json, read_policy, shipped
 from rimp_arm.controllers import learned as L
 from rimp_arm.errors import ScenarioError
 
@@ -74,12 +74,13 @@ def test_command_is_the_documented_formula(kind):
     else:
         want = _hand_mlp(theta, psi, ref, u_prev, kp, 0.05, LSB)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
-    assert (np.abs(got) < 1).any() and (np.abs(got) == 1).any() or kind == "mlp"
+    if kind == "linear":  # the clip is exercised: some commands saturate, some do not
+        assert (np.abs(got) < 1).any() and (np.abs(got) == 1).any()
     # one weight set per simulation (the trainer's population) = each set on its own
     per = np.stack([theta, 2 * theta, -theta, theta])
     got = L.command(kind, per, psi, ref, u_prev, kp, 0.05, LSB)
     for s in range(4):
-        one = L.command(kind, per[s], psi[s : s + 1], ref[s : s + 1], u_prev[s : s + 1], kp, 0.05, LSB)
+        one = L.command(kind, per[s], psi[s, None], ref[s, None], u_prev[s, None], kp, 0.05, LSB)
         np.testing.assert_array_equal(got[s], one[0])
 
 
@@ -102,7 +103,9 @@ def test_a_law_24_file_runs_bit_for_bit_as_fixed_p(tmp_path):
     kp = [0.9241, 2.342, 2.103]
     p = _policy(tmp_path, kp=kp)
     mine = rimp_arm.run("pressure_drop", controller=f"learned:{p}", overrides=SHORT)
-    bundled = rimp_arm.run("pressure_drop", controller="fixed_p", overrides=SHORT | {"controller.kp": kp})
+    bundled = rimp_arm.run(
+        "pressure_drop", controller="fixed_p", overrides=SHORT | {"controller.kp": kp}
+    )
     np.testing.assert_array_equal(mine.psi, bundled.psi)
     assert mine.metrics["joints"] == bundled.metrics["joints"]
     off = _policy(tmp_path, kp=[k * 0.5 for k in kp], name="half.json")
@@ -331,3 +334,44 @@ def test_resume_continues_exactly(tmp_path):
     assert a["weights"] == b["weights"] and a["record"]["reward"] == b["record"]["reward"]
     start = L.law24_weights("linear").tolist()
     assert a["weights"] != start  # it moved: the equality is not of two unchanged starts
+
+
+def test_a_sweep_runs_a_learned_law_as_a_run_does(tmp_path):
+    df = rimp_arm.sweep(
+        "pressure_drop",
+        controllers=["learned:rimp1000_linear", "fixed_p"],
+        grid={"plant.payload_mass": [10.0, 30.0]},
+        overrides=SHORT,
+        out=str(tmp_path / "sweep"),
+        workers=0,
+    )
+    assert len(df) == 4 and not df.attrs["failed"]
+    single = rimp_arm.run(
+        "pressure_drop",
+        controller="learned:rimp1000_linear",
+        overrides=SHORT | {"plant.payload_mass": 30.0},
+    )
+    row = df[(df["plant.payload_mass"] == 30.0) & (df["controller"] == "learned:rimp1000_linear")]
+    got = row.iloc[0]["joints.elbow.rms_error_lsb"]
+    assert got == single.metrics["joints"]["elbow"]["rms_error_lsb"]
+    other = df[(df["plant.payload_mass"] == 30.0) & (df["controller"] == "fixed_p")]
+    assert other.iloc[0]["joints.elbow.rms_error_lsb"] != got  # the laws differ
+
+
+@pytest.mark.parametrize("name", ["rimp1000_linear", "rimp1000_mlp"])
+def test_a_shipped_policy_scores_as_its_record_says(name):
+    """Its held-out reward, evaluated again on the held-out conditions its record lists
+    (the training file's), is the one recorded: the file is what the training made."""
+    from rimp_arm.studies.train import Evaluator, read_training
+
+    path = shipped()[name]
+    data = read_policy(path)
+    rec = data["record"]
+    spec = read_training(rec["training_file"].removesuffix(".toml"))
+    assert rec["held_out"]["drawn"] == spec.held_out.describe()["drawn"]
+    ev = Evaluator(spec.held_out, 1, data["kind"], "test")
+    np.testing.assert_array_equal(ev.kp_ref, data["kp_ref"])  # the arm's K_p is unchanged
+    got = float(ev.score(np.asarray(data["weights"])[None])[0])
+    ev.close()
+    assert got == pytest.approx(rec["reward"]["held_out"], abs=1e-12)
+    assert rec["reward"]["held_out"] != pytest.approx(rec["reward"]["law24_held_out"], abs=1e-4)

@@ -84,6 +84,7 @@ class Environment(dm_env.Environment):
                 "(VecEnv runs several)"
             )
         ref = self.scn["reference"]
+        given_preview = preview
         if preview is None:
             from rimp_arm.controllers import REGISTRY
 
@@ -113,6 +114,13 @@ class Environment(dm_env.Environment):
             k: list(v) for k, v in self.plant.nominal(self.scn["plant"]).items()
         }
         self._base = self.law(residual_law) if action == "residual" else None
+        if self._base is not None and self._base.preview > self.preview:
+            if given_preview is not None:
+                raise ScenarioError(
+                    f"preview {given_preview}: residual_law {residual_law} reads "
+                    f"{self._base.preview} sample(s) ahead; allowed: >= {self._base.preview}"
+                )
+            self.preview = int(self._base.preview)  # what the law under the residual reads
         #: the reset options this plant takes ("plant.payload_mass", ...)
         self.option_keys = option_keys(self.plant)
         self.randomizer = Randomizer(randomize, self.scn, self.plant)

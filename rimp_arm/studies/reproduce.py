@@ -512,12 +512,14 @@ def section4_lines(
 TITLES = {
     "3": "# rimp-arm: reproduction of the paper's section-3 claims",
     "map": "# rimp-arm: where the sampled laws hold",
+    "learned": "# rimp-arm: the learned laws beside the paper's",
 }
 #: section -> its groups of jobs (`cluster.run_jobs`), as the interrupted report names them
 GROUPS = {
     "4": ("section 4", GROUP_TUNING, GROUP_RUNS),
     "3": ("section 3", "section 3 as printed", "section 3 tuning"),
     "map": (),
+    "learned": (),
 }
 #: the groups that only `--tuned` runs
 TUNED_GROUPS = (GROUP_TUNING, GROUP_RUNS, "section 3 tuning")
@@ -598,6 +600,7 @@ DECLARED = {
     "4": ("section4", "declared"),
     "3": ("section3", "declared3"),
     "map": ("map", "declared_map"),
+    "learned": ("learned", "declared_learned"),
 }
 
 
@@ -610,7 +613,9 @@ def _declared(st: _Study, section: str) -> list[str]:
 
     name, folder = DECLARED[section]
     quick = st.opts.quick
-    what = "the map's" if section == "map" else f"section {section}'s"
+    what = {"map": "the map's", "learned": "the learned laws'"}.get(
+        section, f"section {section}'s"
+    )
     st.echo(f"  {what} declared claims (`rimp-arm judge {name}`)")
     results = judge_file(
         resolve_claims(name),
@@ -630,7 +635,7 @@ def _declared(st: _Study, section: str) -> list[str]:
                 "conditions pass"
             )
     return [
-        f"{'##' if section == '4' else '###'} The claims declared: held-out families, "
+        f"{'##' if section in ('4', 'learned') else '###'} The claims declared: held-out families, "
         "intervals, sensitivity",
         "",
         f"The claims of `scenarios/claims/{name}.toml` (the paper's words and their "
@@ -669,11 +674,57 @@ def _section_map(st: _Study) -> None:
     st.lines += map_lines if st.lines else [TITLES["map"], "", *map_lines]
 
 
+def _section_learned(st: _Study) -> None:
+    """The shipped learned laws judged beside the paper's on held-out paths
+    (`scenarios/claims/learned.toml`), with what training cost against tuning."""
+    lines = [
+        "## The learned laws beside the paper's",
+        "",
+        "Per-joint policies trained through the vector environment (`rimp-arm train`, "
+        "`scenarios/training/`) on the painting line's combined fault, then judged with the "
+        "paper's laws and the baselines on paths none of them saw. What each cost:",
+        "",
+        *budget_lines(),
+        "",
+    ]
+    lines += [*_declared(st, "learned"), ""]
+    st.lines += lines if st.lines else [TITLES["learned"], "", *lines]
+
+
+def budget_lines() -> list[str]:
+    """A table: the shipped learned laws' training budget (their files' records) against
+    the tuning budget of the paper's laws (`reproduce --tuned`, `rimp-arm tune`)."""
+    from rimp_arm.config.learned import read_policy, shipped
+    from rimp_arm.studies.reproduce3 import TUNE_BUDGET
+    from rimp_arm.studies.tuned4 import TRAIN
+
+    rows = ["| law | search | episodes | simulated s | wall s |", "|---|---|---|---|---|"]
+    for name, path in shipped().items():
+        rec = read_policy(path).get("record", {})
+        b = rec.get("budget", {})
+        rows.append(
+            f"| learned:{name} | {rec.get('optimizer', '?')}, {b.get('generations', '?')} "
+            f"generations x {b.get('popsize', '?')} | {b.get('episodes', '?')} | "
+            f"{b.get('simulated_s', 0):.0f} | {b.get('wall_s', '?')} |"
+        )
+    from rimp_arm.config.scenario import load, resolve
+
+    n = TUNE_BUDGET["trials"]
+    sim_s = n * sum(load(str(resolve(t)))["scenario"]["duration"] for t in TRAIN)
+    rows.append(
+        f"| each paper's law, `--tuned` | Optuna TPE, {n} trials on {', '.join(TRAIN)} | "
+        f"{n * len(TRAIN)} | {sim_s:.0f} | (the tuned report's) |"
+    )
+    rows.append("| the paper's laws as printed, baselines | none: the defaults | 0 | 0 | 0 |")
+    return rows
+
+
 #: the sections in the order of the report
 SECTIONS: dict[str, Callable[[_Study], None]] = {
     "4": _section4,
     "3": _section3,
     "map": _section_map,
+    "learned": _section_learned,
 }
 
 
@@ -695,7 +746,8 @@ def reproduce(
     write report.md, metrics.json and PNGs into out. The report is the same either way.
     section: "4" (the hydraulic arm's sampled-data laws), "map" (where they hold,
     `rimp_arm.studies.boundary`, on the sweep's cluster), "3" (the model-reference laws on
-    the electric arm, `rimp_arm.studies.reproduce3`) or "all".
+    the electric arm, `rimp_arm.studies.reproduce3`), "learned" (the shipped learned laws
+    beside the paper's, `scenarios/claims/learned.toml`) or "all".
     mismatch: K(0)/K* of section 3's adaptive laws; tuned: also tune every law of sections 3
     and 4 under one budget (`reproduce3.tuned_laws`, `tuned4.run_tuned`) and report default
     and tuned side by side.
@@ -1039,11 +1091,12 @@ def _add_reproduce(sub) -> None:
     )
     r.add_argument(
         "--section",
-        choices=("3", "4", "map", "all"),
+        choices=("3", "4", "map", "learned", "all"),
         default="all",
         help="3: the model-reference laws on the electric arm; 4: the sampled-data laws on "
         "the hydraulic arm; map: where the sampled laws hold (the hydraulic arm re-sized x "
-        "sampling period x payload, on the sweep machinery); all: all three",
+        "sampling period x payload, on the sweep machinery); learned: the shipped learned "
+        "laws beside the paper's on held-out paths; all: all four",
     )
     r.add_argument(
         "--mismatch",

@@ -564,7 +564,8 @@ def _curve(hist, state: dict[str, Any], kind: str, tmp: str) -> None:
     ax.set_ylabel("reward per step (scaled)")
     ax.set_title(f"rimp-arm train: {kind} policy")
     lo = min(float(hist["median"].min()), state["law24_held_out"]) - 0.02
-    ax.set_ylim(max(0.0, lo), 1.0)
+    hi = max(float(hist["best"].max()), float(hist["mean_train"].max())) + 0.01
+    ax.set_ylim(max(0.0, lo), min(1.0, hi))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
