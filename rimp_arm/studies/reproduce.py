@@ -613,9 +613,7 @@ def _declared(st: _Study, section: str) -> list[str]:
 
     name, folder = DECLARED[section]
     quick = st.opts.quick
-    what = {"map": "the map's", "learned": "the learned laws'"}.get(
-        section, f"section {section}'s"
-    )
+    what = {"map": "the map's", "learned": "the learned laws'"}.get(section, f"section {section}'s")
     st.echo(f"  {what} declared claims (`rimp-arm judge {name}`)")
     results = judge_file(
         resolve_claims(name),
