@@ -336,14 +336,16 @@ def test_resume_continues_exactly(tmp_path):
     assert a["weights"] != start  # it moved: the equality is not of two unchanged starts
 
 
+@pytest.mark.slow
 def test_a_sweep_runs_a_learned_law_as_a_run_does(tmp_path):
+    """Dask workers are other processes: the shipped name resolves there too."""
     df = rimp_arm.sweep(
         "pressure_drop",
         controllers=["learned:rimp1000_linear", "fixed_p"],
         grid={"plant.payload_mass": [10.0, 30.0]},
         overrides=SHORT,
         out=str(tmp_path / "sweep"),
-        workers=0,
+        workers=1,
     )
     assert len(df) == 4 and not df.attrs["failed"]
     single = rimp_arm.run(

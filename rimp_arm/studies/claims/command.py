@@ -522,8 +522,9 @@ def add_parsers(sub) -> None:
     j.add_argument(
         "file",
         metavar="FILE.toml",
-        help="a claims file ([[claim]] tables), or a bundled one by name: "
-        "section4 (the paper's section-4 claims), plant_terms",
+        help="a claims file ([[claim]] tables), or a bundled one by name (scenarios/claims): "
+        "section4, section3 (the paper's claims), map (where the sampled laws hold), "
+        "learned (the learned laws beside the paper's), plant_terms",
     )
     j.add_argument("--out", default="out/judge", help="report directory")
     j.add_argument(
