@@ -377,3 +377,23 @@ def test_a_shipped_policy_scores_as_its_record_says(name):
     ev.close()
     assert got == pytest.approx(rec["reward"]["held_out"], abs=1e-12)
     assert rec["reward"]["held_out"] != pytest.approx(rec["reward"]["law24_held_out"], abs=1e-4)
+
+
+@pytest.mark.slow
+def test_judge_on_workers_runs_a_learned_law(tmp_path):
+    """The claims engine's workers resolve the learned law themselves (a worker process
+    starts with the bundled laws only): the verdict equals the one judged here."""
+    from rimp_arm.studies.claims.command import judge_file
+
+    claims = tmp_path / "claims.toml"
+    claims.write_text(
+        '[[claim]]\nname = "learned keeps 1 LSB"\nlaw = "learned:rimp1000_linear"\n'
+        'scenario = "pressure_drop"\nstatistic = "within_1lsb"\nat_least = 0.95\n'
+        'conditions = 2\noverrides = { "scenario.duration" = 4.0, "events.0.t" = 2.0 }\n'
+        '[claim.family]\n"plant.payload_mass" = [0.0, 40.0]\n'
+        '[claim.control]\nlaw = "fixed_p"\n'
+    )
+    here = judge_file(claims, tmp_path / "here", quick=False, resume=False, echo=None, workers=0)
+    there = judge_file(claims, tmp_path / "there", quick=False, resume=False, echo=None, workers=1)
+    assert [r.verdict for r in here] == [r.verdict for r in there]
+    assert here[0].judgement.family == there[0].judgement.family

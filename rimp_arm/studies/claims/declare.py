@@ -719,10 +719,10 @@ def _replace(claim: Claim, **changes: Any) -> Claim:
 def _scaled_gains(claim: Claim, factor: float, where: _Where, label: str) -> dict[str, Any]:
     """`controller.<gain>` overrides: the law's plant-following gains (`Param.tune_scale`),
     as a run of the claim's scenario resolves them, times factor."""
-    from rimp_arm.controllers import REGISTRY
+    from rimp_arm.config.laws import resolve_law
     from rimp_arm.studies.tune import defaults
 
-    gains = [k for k, p in REGISTRY[claim.law].params.items() if p.tune_scale]
+    gains = [k for k, p in resolve_law(claim.law).params.items() if p.tune_scale]
     if not gains:
         raise where.error(
             label, f"a law with gains that follow the plant ({claim.law} has none)", claim.law
@@ -1230,9 +1230,9 @@ def control_overrides(
 ) -> dict[str, Any]:
     """The control's runs' --set keys: the claim's, less the `controller.` parameters the
     control's law does not have, then the control's own."""
-    from rimp_arm.controllers import REGISTRY
+    from rimp_arm.config.laws import resolve_law
 
-    params = REGISTRY[law].params
+    params = resolve_law(law).params  # a law named by its file, in a worker: imported here
     kept = {
         k: v
         for k, v in overrides.items()
