@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from rimp_arm.cli import _shown, list_defaults
+from rimp_arm.config.laws import is_file_law
 from rimp_arm.config.scenario import ScenarioError
 from rimp_arm.controllers import REGISTRY
 from rimp_arm.engine.bank import make_controller
@@ -43,6 +44,8 @@ def test_listed_defaults_are_the_runs(tmp_path, model):
     listed = list_defaults(model)
     checked = 0
     for law in REGISTRY:
+        if is_file_law(law):  # registered by another test in this process: not bundled
+            continue
         path = _plain_scenario(tmp_path, SCENARIO[model], law)
         if path is None:
             continue
