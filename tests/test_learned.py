@@ -397,3 +397,34 @@ def test_judge_on_workers_runs_a_learned_law(tmp_path):
     there = judge_file(claims, tmp_path / "there", quick=False, resume=False, echo=None, workers=1)
     assert [r.verdict for r in here] == [r.verdict for r in there]
     assert here[0].judgement.family == there[0].judgement.family
+
+
+@pytest.mark.parametrize(
+    "edit, says",
+    [
+        (("[linear]", "[linear]\nepochs = 3"), "[linear].epochs: unknown; allowed: generations"),
+        (("[held_out]", "[test]\n[held_out]"), "[test]: unknown table; allowed: [train]"),
+        (('"plant.payload_mass" = [0.0, 40.0]', '"plant.payload_mass" = [40.0, 0.0]'), "lo <= hi"),
+        (('scenario = ["pressure_drop"]', 'scenario = ["nowhere"]'), "[train].scenario: allowed"),
+        (("conditions = 2", "conditions = 0"), "[train].conditions: allowed: an integer in 1..256"),
+        (("generations = 2", "generations = -1"), "generations: allowed: an integer in 1..100000"),
+        (
+            ('"plant.payload_mass" = [0.0, 40.0]', '"events.3.t" = [0.0, 1.0]'),
+            "[train]: condition 0",
+        ),
+    ],
+)
+def test_a_bad_training_file_is_refused_naming_the_key(tmp_path, edit, says):
+    spec = tmp_path / "tiny.toml"
+    held = rimp_arm.config.learned.policies_dir().parent.parent / "scenarios/claims/held_out"
+    text = TINY.replace("{held}", str(held / "pressure_drop_circle.toml"))
+    assert edit[0] in text
+    spec.write_text(text.replace(edit[0], edit[1], 1))
+    p = subprocess.run(
+        [sys.executable, "-m", "rimp_arm", "train", str(spec), "--quiet", "--out", "o"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert not (tmp_path / "o" / "policy.json").exists()

@@ -261,7 +261,12 @@ class Evaluator:
         self.model = first["scenario"]["model"]
         self.period = float(first["controller"]["period"])
         self.bits = int(first["plant"]["encoder_bits"])
-        self.kp_ref = np.asarray(self.envs[0].nominal["kp"], dtype=float)
+        # K_ref: the arm's measured 1/g of model (5), the gain fixed_p follows; an arm
+        # without one (the electric) gets what fixed_p runs with there, its fallback
+        from rimp_arm.controllers.sampled_proportional import NOMINAL_KP
+
+        kp = self.envs[0].nominal.get("kp", NOMINAL_KP)
+        self.kp_ref = np.asarray(kp, dtype=float)
         self.lsb = 2 * math.pi / 2**self.bits
         self.bounds = [
             bound_counts(e.config.scn["plant"]["encoder_bits"], e.core.scale) for e in self.envs
@@ -590,6 +595,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         if getattr(args, key) is not None:
             budget[key] = getattr(args, key)
     budget = _check_budget(budget, "the command line")
+    if args.seed < 0 or args.seed >= 2**32:
+        raise ScenarioError(f"--seed {args.seed}: allowed: an integer in 0..2**32 - 1")
     if isinstance(args.eval_every, int) and args.eval_every < 1:
         raise ScenarioError(f"--eval-every {args.eval_every}: allowed: an integer >= 1")
     out = Path(args.out or f"out/train/{spec.path.stem}_{args.policy}")
