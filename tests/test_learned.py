@@ -235,7 +235,8 @@ def test_a_learned_law_passes_the_decentralisation_check_a_coupled_one_fails(tmp
 
 def test_shipped_laws_are_listed_and_run_by_name():
     names = shipped()
-    assert {"rimp1000_linear", "rimp1000_mlp"} <= set(names)
+    assert {"rimp1000_linear", "rimp1000_mlp", "electric_linear"} <= set(names)
+    assert {read_policy(p)["model"] for p in names.values()} == {"rimp1000", "electric"}
     out = subprocess.run(
         [sys.executable, "-m", "rimp_arm", "list"], capture_output=True, text=True, check=True
     ).stdout
@@ -360,7 +361,7 @@ def test_a_sweep_runs_a_learned_law_as_a_run_does(tmp_path):
     assert other.iloc[0]["joints.elbow.rms_error_lsb"] != got  # the laws differ
 
 
-@pytest.mark.parametrize("name", ["rimp1000_linear", "rimp1000_mlp"])
+@pytest.mark.parametrize("name", ["rimp1000_linear", "rimp1000_mlp", "electric_linear"])
 def test_a_shipped_policy_scores_as_its_record_says(name):
     """Its held-out reward, evaluated again on the held-out conditions its record lists
     (the training file's), is the one recorded: the file is what the training made."""
