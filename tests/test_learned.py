@@ -148,6 +148,41 @@ def test_the_trainers_score_is_the_envs_reward():
     assert len(set(np.round(got, 9))) == 3  # the candidates differ: the check can fail
 
 
+def test_an_episode_that_ends_early_forfeits_its_remaining_steps():
+    """A candidate that loses tracking (positive feedback) scores its rewards until the
+    end, divided by the whole episode's intervals, as the dm_env episode it ends gives."""
+    from rimp_arm.env import Environment
+    from rimp_arm.env._scale import bound_counts, scaled_reward
+    from rimp_arm.studies.claims.declare import Family
+    from rimp_arm.studies.train import Conditions, Evaluator
+
+    bad = L.law24_weights("linear")
+    bad[:, 1] = -3.0  # the error fed back the wrong way: tracking is lost
+    thetas = np.stack([L.law24_weights("linear"), bad])
+    conds = Conditions(("pressure_drop",), Family((), 1, 0), "t", dict(SHORT))
+    ev = Evaluator(conds, 2, "linear", "test")
+    got = ev.score(thetas)
+    ev.close()
+    bound = bound_counts(12, np.ones(3))
+    env = Environment(
+        "pressure_drop",
+        preview=2,
+        reward=lambda e, o: float(scaled_reward(np.asarray(e)[None], bound)[0]),
+        overrides=SHORT,
+    )
+    law = L.LearnedLaw(0.05, 3, LSB)
+    law.theta, law.kp_ref = bad, ev.kp_ref
+    law.reset(1)
+    ts, total, n = env.reset(), 0.0, 0
+    while not ts.last():
+        o = ts.observation
+        ts = env.step(law.step(o["encoder"][None], o["reference"][None], 50)[0, 0])
+        total, n = total + ts.reward, n + 1
+    assert n < ev.steps[0]  # it ended early
+    assert got[1] == pytest.approx(total / ev.steps[0], rel=1e-12)
+    assert got[1] < got[0]
+
+
 # --------------------------------------------------------------------------- files and names
 
 
@@ -176,6 +211,11 @@ def _edit(tmp_path, **changes):
         ({"weights": [[0.0] * 5] * 3}, "weights", "of 6 finite numbers"),
         ({"weights": None}, "weights", "of 6 finite numbers"),
         ({"record": [1]}, "record", "an object"),
+        ({"model": ["rimp1000"]}, "model", '"rimp1000"'),
+        ({"kind": {"a": 1}}, "kind", '"linear" or "mlp"'),
+        ({"version": True}, "version", "1"),
+        ({"lsb_rad": 10**400}, "lsb_rad", "(0, 10)"),
+        ({"weights": [[10**400] * 6] * 3}, "weights", "of 6 finite numbers"),
     ],
 )
 def test_a_bad_file_is_refused_naming_file_key_and_what_is_allowed(tmp_path, changes, key, allowed):
@@ -321,19 +361,22 @@ def test_train_writes_a_policy_that_runs_by_path(tmp_path):
     assert again.returncode == 2 and "--resume" in again.stderr
 
 
-def test_resume_continues_exactly(tmp_path):
-    straight = _train(tmp_path, "--out", "a", "--generations", "4")
+@pytest.mark.parametrize("kind", ["linear", pytest.param("mlp", marks=pytest.mark.slow)])
+def test_resume_continues_exactly(tmp_path, kind):
+    """CMA-ES (linear) and SepCMA (mlp) keep different state: both resumed exactly."""
+    k = ("--policy", kind)
+    straight = _train(tmp_path, *k, "--out", "a", "--generations", "4")
     assert straight.returncode == 0, straight.stderr
-    first = _train(tmp_path, "--out", "b", "--generations", "2")
+    first = _train(tmp_path, *k, "--out", "b", "--generations", "2")
     assert first.returncode == 0, first.stderr
-    other = _train(tmp_path, "--out", "b", "--generations", "4", "--seed", "1", "--resume")
+    other = _train(tmp_path, *k, "--out", "b", "--generations", "4", "--seed", "1", "--resume")
     assert other.returncode == 2 and "another seed" in other.stderr  # refused, named
-    resumed = _train(tmp_path, "--out", "b", "--generations", "4", "--resume")
+    resumed = _train(tmp_path, *k, "--out", "b", "--generations", "4", "--resume")
     assert resumed.returncode == 0, resumed.stderr
     a = read_policy(tmp_path / "a/policy.json")
     b = read_policy(tmp_path / "b/policy.json")
     assert a["weights"] == b["weights"] and a["record"]["reward"] == b["record"]["reward"]
-    start = L.law24_weights("linear").tolist()
+    start = L.law24_weights(kind, rng=np.random.default_rng(0)).tolist()
     assert a["weights"] != start  # it moved: the equality is not of two unchanged starts
 
 
@@ -400,6 +443,15 @@ def test_judge_on_workers_runs_a_learned_law(tmp_path):
     assert here[0].judgement.family == there[0].judgement.family
 
 
+def test_a_class_budget_that_is_not_a_table_is_refused(tmp_path):
+    from rimp_arm.studies.train import read_training
+
+    spec = tmp_path / "t.toml"
+    spec.write_text('linear = 3\n[train]\nscenario = "pressure_drop"\n')
+    with pytest.raises(ScenarioError, match=r"\[linear\]: allowed: a table of generations"):
+        read_training(str(spec))
+
+
 @pytest.mark.parametrize(
     "edit, says",
     [
@@ -412,6 +464,18 @@ def test_judge_on_workers_runs_a_learned_law(tmp_path):
         (
             ('"plant.payload_mass" = [0.0, 40.0]', '"events.3.t" = [0.0, 1.0]'),
             "[train]: condition 0",
+        ),
+        (
+            ("conditions = 1\n", 'conditions = 1\n"controller.period" = 0.02\n'),
+            "[held_out].controller.period: allowed: one of",
+        ),
+        (
+            (
+                'conditions = 1\noverrides = { "scenario.duration" = 2.0',
+                'conditions = 1\noverrides = { "controller.period" = 0.02, '
+                '"scenario.duration" = 2.0',
+            ),
+            "the training's arm and [controller].period",
         ),
     ],
 )

@@ -73,15 +73,18 @@ def policy_path(name: str, where: str = "") -> Path:
     return found[ref]
 
 
+def _finite(v: Any) -> bool:
+    """A finite JSON number (not a bool; an integer too large for a float is not one)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def _numbers(value: Any, n: int) -> bool:
-    return (
-        isinstance(value, list)
-        and len(value) == n
-        and all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-            for v in value
-        )
-    )
+    return isinstance(value, list) and len(value) == n and all(_finite(v) for v in value)
 
 
 def read_policy(path: str | Path, name: str = "") -> dict[str, Any]:
@@ -104,18 +107,19 @@ def read_policy(path: str | Path, name: str = "") -> dict[str, Any]:
 
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise bad("format", f'"{FORMAT}" (a file written by `rimp-arm train`)')
-    if data.get("version") != VERSION:
+    version = data.get("version")
+    if isinstance(version, bool) or version != VERSION:
         raise bad("version", f"{VERSION} (this rimp-arm reads version {VERSION})")
     kind = data.get("kind")
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise bad("kind", " or ".join(f'"{k}"' for k in KINDS))
     model = data.get("model")
-    if model not in PLANTS:
+    if not isinstance(model, str) or model not in PLANTS:
         raise bad("model", ", ".join(f'"{k}"' for k in PLANTS))
     njoint = len(PLANTS[model].joints)
     for key in ("period_s", "lsb_rad"):
         v = data.get(key)
-        if not (isinstance(v, int | float) and not isinstance(v, bool) and 0 < v < 10):
+        if not (_finite(v) and 0 < v < 10):
             raise bad(key, "a number in (0, 10)")
     kp = data.get("kp_ref")
     if not _numbers(kp, njoint) or min(kp) <= 0:

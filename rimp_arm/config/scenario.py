@@ -599,7 +599,9 @@ def _check_controller(data: dict[str, Any], where: str, timestep: float) -> None
     if ctrl["period"] is None:
         ctrl["period"] = cls.default_period
     _check_multiple(where, "[controller].period", ctrl["period"], timestep)
-    trained = getattr(cls, "train_period", None)  # a learned law: its arm and period only
+    from rimp_arm.controllers.learned import LearnedLaw
+
+    trained = cls.train_period if issubclass(cls, LearnedLaw) else None  # its arm and period
     if trained is not None and cls.model != model:
         raise ScenarioError(
             f"{where}: [controller].name: {ctrl['name']} was trained on the {cls.model} arm; "

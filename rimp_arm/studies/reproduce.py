@@ -679,8 +679,9 @@ def _section_learned(st: _Study) -> None:
         "## The learned laws beside the paper's",
         "",
         "Per-joint policies trained through the vector environment (`rimp-arm train`, "
-        "`scenarios/training/`) on the painting line's combined fault, then judged with the "
-        "paper's laws and the baselines on paths none of them saw. What each cost:",
+        "`scenarios/training/`: the hydraulic arm's on the painting line's combined fault, "
+        "the electric arm's on its payload-drop swing), then judged with the paper's laws "
+        "and the baselines on paths none of them saw. What each cost:",
         "",
         *budget_lines(),
         "",

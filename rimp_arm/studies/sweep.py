@@ -313,6 +313,10 @@ def _chunk_id(name, seed, part, keys, points, scns) -> str:
         "values": [{k: points[i][k] for k in keys} for i in part],
         "scenarios": [[s.path, s.data] for s in scns],
     }
+    from rimp_arm.config.laws import is_file_law, law_digest
+
+    if is_file_law(name):  # a law named by its file: its content too (only then: other keys stay)
+        blob["law_file"] = law_digest(name)
     return hashlib.sha256(_json(blob).encode()).hexdigest()[:20]
 
 

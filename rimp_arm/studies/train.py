@@ -84,6 +84,8 @@ class Conditions:
     label: str
     #: --set keys of every condition, under the drawn ones
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: the scenarios as the file names them (a path relative to the file), for records
+    names: tuple[str, ...] = ()
 
     def each(self) -> list[tuple[str, dict[str, Any]]]:
         from rimp_arm.config.scenario import scenario_timestep
@@ -96,13 +98,17 @@ class Conditions:
         return out
 
     def describe(self) -> dict[str, Any]:
+        """The conditions as a record: the scenarios as the file names them (no path of
+        this machine), the drawn values."""
+        names = self.names or self.scenarios
+        drawn = [{"scenario": names[i % len(names)], **d} for i, (_, d) in enumerate(self.each())]
         return {
-            "scenarios": [Path(s).name for s in self.scenarios],
+            "scenarios": list(names),
             "overrides": dict(self.overrides),
             "conditions": self.family.conditions,
             "seed": self.family.seed,
             "family": {f.key: [f.lo, f.hi] for f in self.family.factors},
-            "drawn": [{"scenario": s, **d} for s, d in self.each()],
+            "drawn": drawn,
         }
 
 
@@ -180,7 +186,7 @@ def _conditions(raw: Any, path: Path, table: str) -> Conditions:
     if not isinstance(over, dict):
         raise bad("overrides", '{ "section.key" = value, ... } (as --set)')
     family = Family(tuple(factors), n, seed)
-    return Conditions(tuple(scenarios), family, table, dict(over))
+    return Conditions(tuple(scenarios), family, table, dict(over), tuple(names))
 
 
 def read_training(name: str) -> TrainingFile:
@@ -202,6 +208,10 @@ def read_training(name: str) -> TrainingFile:
     for kind in KINDS:
         b = dict(BUDGET_KEYS)
         given = raw.get(kind, {})
+        if not isinstance(given, dict):
+            raise ScenarioError(
+                f"{path}: [{kind}]: allowed: a table of {', '.join(BUDGET_KEYS)}; got {given!r:.40}"
+            )
         for key, value in given.items():
             if key not in BUDGET_KEYS:
                 raise ScenarioError(
@@ -237,7 +247,11 @@ class Evaluator:
     """Scores weights (m, njoint, n) in a set of conditions: one VecEnv of m
     sub-environments per condition; the score of each is its mean reward per step."""
 
-    def __init__(self, conds: Conditions, m: int, kind: str, where: str) -> None:
+    def __init__(
+        self, conds: Conditions, m: int, kind: str, where: str, like: Evaluator | None = None
+    ) -> None:
+        """like: the training's evaluator, whose arm and period these conditions must have
+        and whose K_ref, lsb and period the weights are scored with (as the saved law runs)."""
         from rimp_arm.controllers.learned import PREVIEW
         from rimp_arm.env import VecEnv
         from rimp_arm.env._scale import bound_counts
@@ -261,6 +275,12 @@ class Evaluator:
         self.model = first["scenario"]["model"]
         self.period = float(first["controller"]["period"])
         self.bits = int(first["plant"]["encoder_bits"])
+        if like is not None and (like.model, like.period) != (self.model, self.period):
+            raise ScenarioError(
+                f"{where}: the conditions run the {self.model} arm at {self.period!r} s, the "
+                f"training ones the {like.model} arm at {like.period!r} s; allowed: the "
+                "training's arm and [controller].period (the learned law refuses others)"
+            )
         # K_ref: the arm's measured 1/g of model (5), the gain fixed_p follows; an arm
         # without one (the electric) gets what fixed_p runs with there, its fallback
         from rimp_arm.controllers.sampled_proportional import NOMINAL_KP
@@ -268,10 +288,12 @@ class Evaluator:
         kp = self.envs[0].nominal.get("kp", NOMINAL_KP)
         self.kp_ref = np.asarray(kp, dtype=float)
         self.lsb = 2 * math.pi / 2**self.bits
+        if like is not None:  # scored as the saved law runs: the training's K_ref and lsb
+            self.kp_ref, self.lsb = like.kp_ref, like.lsb
         self.bounds = [
             bound_counts(e.config.scn["plant"]["encoder_bits"], e.core.scale) for e in self.envs
         ]
-        self.steps = [int(round(e.core.duration / self.period)) for e in self.envs]
+        self.steps = [int(e.core.nint) for e in self.envs]  # the intervals an episode has
         self.sim_s = sum(e.core.duration for e in self.envs)
 
     def score(self, theta: np.ndarray) -> np.ndarray:
@@ -399,7 +421,7 @@ def train(
             )
     say = echo or (lambda s: None)
     trainer = Evaluator(spec.train, popsize + 1, kind, f"{spec.path}: [train]")
-    held = Evaluator(spec.held_out, 1, kind, f"{spec.path}: [held_out]")
+    held = Evaluator(spec.held_out, 1, kind, f"{spec.path}: [held_out]", like=trainer)
     start = _start(kind, seed)
     shape = (3, start.size // 3)
     scale = search_scale(kind)
