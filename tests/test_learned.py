@@ -239,12 +239,7 @@ def test_non_finite_weights_and_broken_json_are_refused(tmp_path):
 
 def test_names_the_command_line_refuses(tmp_path):
     def run(*args):
-        return subprocess.run(
-            [sys.executable, "-m", "rimp_arm", "run", *args, "--quiet"],
-            capture_output=True,
-            text=True,
-            cwd=tmp_path,
-        )
+        return _cli(tmp_path, "run", *args, "--quiet")
 
     p = run("pressure_drop", "--controller", "learned:nowhere.json")
     assert p.returncode == 2 and "no such file" in p.stderr and "Traceback" not in p.stderr
@@ -328,16 +323,26 @@ popsize = 4
 """
 
 
+def _cli(cwd, *argv):
+    """`rimp-arm ARGV` in this process (the command's main, its exit status and output),
+    run in cwd: what a subprocess gives, without starting Python each time."""
+    import contextlib
+    import io
+    from types import SimpleNamespace
+
+    from rimp_arm.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(cwd), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(argv))
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
+
+
 def _train(tmp_path, *args):
     spec = tmp_path / "tiny.toml"
     held = rimp_arm.config.learned.policies_dir().parent.parent / "scenarios/claims/held_out"
     spec.write_text(TINY.replace("{held}", str(held / "pressure_drop_circle.toml")))
-    return subprocess.run(
-        [sys.executable, "-m", "rimp_arm", "train", str(spec), "--quiet", *args],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
+    return _cli(tmp_path, "train", str(spec), "--quiet", *args)
 
 
 def test_train_writes_a_policy_that_runs_by_path(tmp_path):
@@ -485,11 +490,6 @@ def test_a_bad_training_file_is_refused_naming_the_key(tmp_path, edit, says):
     text = TINY.replace("{held}", str(held / "pressure_drop_circle.toml"))
     assert edit[0] in text
     spec.write_text(text.replace(edit[0], edit[1], 1))
-    p = subprocess.run(
-        [sys.executable, "-m", "rimp_arm", "train", str(spec), "--quiet", "--out", "o"],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
+    p = _cli(tmp_path, "train", str(spec), "--quiet", "--out", "o")
     assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert not (tmp_path / "o" / "policy.json").exists()
