@@ -493,3 +493,29 @@ def test_a_bad_training_file_is_refused_naming_the_key(tmp_path, edit, says):
     p = _cli(tmp_path, "train", str(spec), "--quiet", "--out", "o")
     assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert not (tmp_path / "o" / "policy.json").exists()
+
+
+def test_the_residual_env_reads_the_preview_its_law_needs():
+    """A learned law reads r(t_k + 2 dt): under action "residual" the environment gives it
+    that preview by default (the zero residual is the law: a run's reward), and refuses a
+    smaller one given explicitly, naming the key."""
+    from rimp_arm.env import Environment
+
+    env = Environment(
+        "pressure_drop", action="residual", residual_law="learned:rimp1000_linear", overrides=SHORT
+    )
+    assert env.preview == L.PREVIEW
+    ts = env.reset()
+    while not ts.last():
+        ts = env.step(np.zeros(3))
+    run = rimp_arm.run("pressure_drop", controller="learned:rimp1000_linear", overrides=SHORT)
+    assert env.metrics()["joints"] == run.metrics["joints"]
+    with pytest.raises(ScenarioError, match=r"preview 1: residual_law learned:rimp1000_linear"):
+        Environment(
+            "pressure_drop",
+            action="residual",
+            residual_law="learned:rimp1000_linear",
+            preview=1,
+            overrides=SHORT,
+        )
+    assert Environment("pressure_drop", action="residual", overrides=SHORT).preview == 1

@@ -601,17 +601,19 @@ def _check_controller(data: dict[str, Any], where: str, timestep: float) -> None
     _check_multiple(where, "[controller].period", ctrl["period"], timestep)
     from rimp_arm.controllers.learned import LearnedLaw
 
-    trained = cls.train_period if issubclass(cls, LearnedLaw) else None  # its arm and period
-    if trained is not None and cls.model != model:
-        raise ScenarioError(
-            f"{where}: [controller].name: {ctrl['name']} was trained on the {cls.model} arm; "
-            f"this scenario's model is {model!r}; allowed: a scenario of model = {cls.model!r}"
-        )
-    if trained is not None and abs(ctrl["period"] - trained) > 1e-12:
-        raise ScenarioError(
-            f"{where}: [controller].period: {ctrl['name']} was trained at {trained!r} s (its "
-            f"weights are per interval); got {ctrl['period']!r}; allowed: {trained!r}"
-        )
+    if issubclass(cls, LearnedLaw):  # a learned law runs on its arm at its period only
+        if cls.model != model:
+            raise ScenarioError(
+                f"{where}: [controller].name: {ctrl['name']} was trained on the {cls.model} "
+                f"arm; this scenario's model is {model!r}; allowed: a scenario of model = "
+                f"{cls.model!r}"
+            )
+        trained = cls.train_period
+        if abs(ctrl["period"] - trained) > 1e-12:
+            raise ScenarioError(
+                f"{where}: [controller].period: {ctrl['name']} was trained at {trained!r} s "
+                f"(its weights are per interval); got {ctrl['period']!r}; allowed: {trained!r}"
+            )
     if ref["case"] == "B":
         preview = ref["preview"] if ref["preview"] is not None else 0
         if cls.preview > preview:

@@ -84,12 +84,16 @@ class Environment(dm_env.Environment):
                 "(VecEnv runs several)"
             )
         ref = self.scn["reference"]
-        given_preview = preview
+        need = 0  # the samples ahead the law under a residual reads
+        if action == "residual" and isinstance(residual_law, str):
+            from rimp_arm.config.laws import resolve_law
+
+            need = resolve_law(residual_law, f"--controller {residual_law}").preview
         if preview is None:
             from rimp_arm.controllers import REGISTRY
 
             law = REGISTRY[self.scn["controller"]["name"]].preview
-            preview = ref["preview"] if ref["case"] == "B" else max(1, law)
+            preview = ref["preview"] if ref["case"] == "B" else max(1, law, need)
         elif isinstance(preview, bool) or not isinstance(preview, int | np.integer) or preview < 0:
             raise ScenarioError(
                 f"preview {preview!r}: allowed: an integer >= 0 (reference samples beyond r(t_k))"
@@ -97,6 +101,11 @@ class Environment(dm_env.Environment):
         elif ref["case"] == "B" and preview > (ref["preview"] or 0):
             raise ScenarioError(
                 f"preview {preview}: case B gives only {ref['preview'] or 0} sample(s) ahead"
+            )
+        elif preview < need:
+            raise ScenarioError(
+                f"preview {preview}: residual_law {residual_law} reads {need} sample(s) "
+                f"ahead; allowed: >= {need}"
             )
         self.preview = int(preview)
         self.action_mode, self.reward_fn, self.label = action, reward, label
@@ -114,13 +123,6 @@ class Environment(dm_env.Environment):
             k: list(v) for k, v in self.plant.nominal(self.scn["plant"]).items()
         }
         self._base = self.law(residual_law) if action == "residual" else None
-        if self._base is not None and self._base.preview > self.preview:
-            if given_preview is not None:
-                raise ScenarioError(
-                    f"preview {given_preview}: residual_law {residual_law} reads "
-                    f"{self._base.preview} sample(s) ahead; allowed: >= {self._base.preview}"
-                )
-            self.preview = int(self._base.preview)  # what the law under the residual reads
         #: the reset options this plant takes ("plant.payload_mass", ...)
         self.option_keys = option_keys(self.plant)
         self.randomizer = Randomizer(randomize, self.scn, self.plant)
