@@ -88,13 +88,19 @@ class Conditions:
     names: tuple[str, ...] = ()
 
     def each(self) -> list[tuple[str, dict[str, Any]]]:
-        from rimp_arm.config.scenario import scenario_timestep
+        """(scenario, --set keys) per condition: the claims engine's split of a family over
+        its cycled scenarios (event times rounded to each one's physics step, under the
+        conditions' overrides)."""
+        from dataclasses import replace
 
-        out = []
-        for i in range(self.family.conditions):
-            scn = self.scenarios[i % len(self.scenarios)]
-            draws = self.family.draw(timestep=scenario_timestep(scn, {}))
-            out.append((scn, {**self.overrides, **{k: v[i] for k, v in draws.items()}}))
+        from rimp_arm.studies.claims.declare import split
+
+        family = replace(self.family, scenarios=self.scenarios)
+        out: list[Any] = [None] * family.conditions
+        parts = split(family, self.scenarios[0], family.conditions, self.overrides)
+        for scn, (idx, draws) in parts.items():
+            for pos, i in enumerate(idx):
+                out[i] = (scn, {**self.overrides, **{k: v[pos] for k, v in draws.items()}})
         return out
 
     def describe(self) -> dict[str, Any]:
